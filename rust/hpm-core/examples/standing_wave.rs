@@ -1,0 +1,45 @@
+//! Quick driver: `cargo run --release --example standing_wave -- DX DT T_END [SUPPORT] [KERNEL]`.
+use hpm_core::scenes::StandingWave;
+use hpm_core::{Config, KernelKind, Simulation, Vector};
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let args: Vec<String> = std::env::args().collect();
+    let dx: f64 = args.get(1).map(|s| s.parse()).transpose()?.unwrap_or(0.04);
+    let dt: f64 = args.get(2).map(|s| s.parse()).transpose()?.unwrap_or(1e-3);
+    let t_end: f64 = args.get(3).map(|s| s.parse()).transpose()?.unwrap_or(1.0);
+    let support: f64 = args.get(4).map(|s| s.parse()).transpose()?.unwrap_or(2.5);
+    let kernel = KernelKind::parse(args.get(5).map(|s| s.as_str()).unwrap_or("wendland_c2"))?;
+    let scene = StandingWave {
+        spacing: dx,
+        wall_layers: support.ceil() as usize,
+        ..Default::default()
+    };
+    let (input, domain) = scene.build::<2>()?;
+    let mut cfg = Config::<2>::new(dx, dt);
+    cfg.gravity = Vector::<2>::new(0.0, -9.81);
+    cfg.support = support;
+    cfg.kernel = kernel;
+    let t0 = std::time::Instant::now();
+    let mut sim = Simulation::new(input, domain, cfg)?;
+    println!("particles {} fluid {} matrix {:?}", sim.n_particles(), sim.n_fluid(), sim.matrix_stats());
+    let steps = (t_end / dt).round() as u64;
+    let e0 = sim.history()[0].e_total;
+    let wave_energy = 1000.0 * 9.81 * 0.01 * 2.0 / 4.0;
+    for s in 0..steps {
+        sim.step_once()?;
+        if (s + 1) % (steps / 20).max(1) == 0 {
+            let d = sim.history().last().unwrap();
+            println!(
+                "t={:.3} dE/Ew={:+.3e} newton={} res={:.1e} px={:+.1e} rebuilt={}",
+                d.time,
+                (d.e_total - e0) / wave_energy,
+                d.newton_iterations,
+                d.residual_max,
+                d.momentum[0],
+                sim.rebuilds()
+            );
+        }
+    }
+    println!("wall {:.2}s  timers {:?}", t0.elapsed().as_secs_f64(), sim.timers());
+    Ok(())
+}

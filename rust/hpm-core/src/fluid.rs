@@ -1,0 +1,270 @@
+//! The discrete fluid Lagrangian of the paper (§2(2)–(3)):
+//! `L = Σ m_i|q̇_i|²/2 − U(q) − Σ λ_i g_i(q)`, `g_i = V_i (1 − ρ0_i/ρ_i)`,
+//! `ρ_i = Σ_j m_j f(|q_i − q_j|)` (self term included).
+//!
+//! With `e_ij = (q_j − q_i)/r_ij` and `c_i = V_i ρ0_i / ρ_i²` the constraint gradients are
+//! `∂g_i/∂q_k = c_i m_k f'(r_ik) e_ik` (k ≠ i) and `∂g_i/∂q_i = −c_i Σ_j m_j f'(r_ij) e_ij`,
+//! so the constraint force on `k`, `−Σ_i λ_i ∂g_i/∂q_k = Σ_j f'(r_kj) e_kj (λ_k c_k m_j + λ_j c_j m_k)`,
+//! is a sum of central pair forces (the paper's `ṗ_i`): linear and angular momentum are
+//! conserved exactly by the constraint forces.
+//!
+//! Particles `0..n_mobile` are fluid (degrees of freedom, each carries one constraint);
+//! the rest are fixed wall particles that only enter the densities.
+
+use crate::domain::Domain;
+use crate::kernel::Kernel;
+use crate::neighbors::NeighborList;
+use crate::solver::SymmetricMatrix;
+use crate::Vector;
+use rayon::prelude::*;
+
+/// Per-slot and per-particle quantities at one configuration `q`.
+#[derive(Clone, Debug, Default)]
+pub struct Geometry<const D: usize> {
+    /// `f(r)` per neighbour slot (zero beyond the support, e.g. for skin pairs).
+    pub w: Vec<f64>,
+    /// `f'(r)` per neighbour slot.
+    pub dw: Vec<f64>,
+    /// Unit vector `e_ij` per slot (zero for the self slot).
+    pub e: Vec<Vector<D>>,
+    /// Density `ρ_i`.
+    pub rho: Vec<f64>,
+    /// `c_i = V_i ρ0_i / ρ_i²`.
+    pub c: Vec<f64>,
+    /// `∂g_i/∂q_i`.
+    pub g_self: Vec<Vector<D>>,
+}
+
+/// The static description of the fluid: masses, volumes, reference densities.
+#[derive(Clone, Debug)]
+pub struct FluidModel<const D: usize> {
+    pub kernel: Kernel<D>,
+    pub domain: Domain<D>,
+    /// Masses of all particles (fluid then wall).
+    pub mass: Vec<f64>,
+    /// Fluid particle count.
+    pub n_mobile: usize,
+    /// `V_i` (fluid particles).
+    pub volume: Vec<f64>,
+    /// `ρ0_i` (fluid particles).
+    pub rho0: Vec<f64>,
+}
+
+impl<const D: usize> FluidModel<D> {
+    /// Densities only, at configuration `q` (all particles), for the Newton iterations.
+    pub fn density(&self, q: &[Vector<D>], nl: &NeighborList, rho: &mut [f64]) {
+        let k = &self.kernel;
+        rho.par_iter_mut().enumerate().for_each(|(i, rho_i)| {
+            let qi = q[i];
+            let mut acc = 0.0;
+            for &j in nl.of(i) {
+                let j = j as usize;
+                let r = self.domain.min_image(q[j] - qi).norm();
+                acc += self.mass[j] * k.value(r);
+            }
+            *rho_i = acc;
+        });
+    }
+
+    /// Full geometry at configuration `q`. `slot_owner[s]` is the particle whose list holds slot `s`.
+    pub fn geometry(
+        &self,
+        q: &[Vector<D>],
+        nl: &NeighborList,
+        slot_owner: &[u32],
+        geom: &mut Geometry<D>,
+    ) {
+        let np = nl.pairs();
+        let nm = self.n_mobile;
+        geom.w.resize(np, 0.0);
+        geom.dw.resize(np, 0.0);
+        geom.e.resize(np, Vector::<D>::zeros());
+        geom.rho.resize(nm, 0.0);
+        geom.c.resize(nm, 0.0);
+        geom.g_self.resize(nm, Vector::<D>::zeros());
+        let k = &self.kernel;
+        geom.w
+            .par_iter_mut()
+            .zip(geom.dw.par_iter_mut())
+            .zip(geom.e.par_iter_mut())
+            .enumerate()
+            .for_each(|(s, ((w, dw), e))| {
+                let i = slot_owner[s] as usize;
+                let j = nl.index[s] as usize;
+                if i == j {
+                    let (w0, _) = k.value_and_derivative(0.0);
+                    *w = w0;
+                    *dw = 0.0;
+                    *e = Vector::<D>::zeros();
+                } else {
+                    let d = self.domain.min_image(q[j] - q[i]);
+                    let r = d.norm();
+                    let (wv, dwv) = k.value_and_derivative(r);
+                    *w = wv;
+                    *dw = dwv;
+                    *e = if r > 0.0 { d / r } else { Vector::<D>::zeros() };
+                }
+            });
+        let (w, dw, e) = (&geom.w, &geom.dw, &geom.e);
+        geom.rho
+            .par_iter_mut()
+            .zip(geom.c.par_iter_mut())
+            .zip(geom.g_self.par_iter_mut())
+            .enumerate()
+            .for_each(|(i, ((rho, c), gs))| {
+                let mut acc = 0.0;
+                let mut grad = Vector::<D>::zeros();
+                for s in nl.range(i) {
+                    let mj = self.mass[nl.index[s] as usize];
+                    acc += mj * w[s];
+                    grad += e[s] * (mj * dw[s]);
+                }
+                *rho = acc;
+                *c = self.volume[i] * self.rho0[i] / (acc * acc);
+                *gs = -grad * *c;
+            });
+    }
+
+    /// `out_k = (Gᵀ λ)_k = Σ_i λ_i ∂g_i/∂q_k` for fluid `k`; `active` masks the constraints.
+    pub fn gradient_transpose(
+        &self,
+        nl: &NeighborList,
+        geom: &Geometry<D>,
+        lambda: &[f64],
+        out: &mut [Vector<D>],
+    ) {
+        let nm = self.n_mobile;
+        out.par_iter_mut().enumerate().for_each(|(k, o)| {
+            let mk = self.mass[k];
+            let mut acc = geom.g_self[k] * lambda[k];
+            for s in nl.range(k) {
+                let i = nl.index[s] as usize;
+                if i == k || i >= nm {
+                    continue;
+                }
+                // ∂g_i/∂q_k = c_i m_k f'(r) e_ik, e_ik = −e_ki (slot s holds e_ki).
+                acc -= geom.e[s] * (lambda[i] * geom.c[i] * mk * geom.dw[s]);
+            }
+            *o = acc;
+        });
+    }
+
+    /// `out_i = (G v)_i = Σ_k ∂g_i/∂q_k · v_k` (walls at rest): the rate of change of `g_i`.
+    pub fn gradient_times(
+        &self,
+        nl: &NeighborList,
+        geom: &Geometry<D>,
+        velocity: &[Vector<D>],
+        out: &mut [f64],
+    ) {
+        let nm = self.n_mobile;
+        out.par_iter_mut().enumerate().for_each(|(i, o)| {
+            let vi = velocity[i];
+            let mut acc = 0.0;
+            for s in nl.range(i) {
+                let j = nl.index[s] as usize;
+                if j == i {
+                    continue;
+                }
+                let vj = if j < nm { velocity[j] } else { Vector::<D>::zeros() };
+                acc += self.mass[j] * geom.dw[s] * geom.e[s].dot(&(vj - vi));
+            }
+            *o = geom.c[i] * acc;
+        });
+    }
+}
+
+/// The sparsity pattern of `G M⁻¹ Gᵀ` (lower triangle by columns), built from the
+/// neighbour lists: entry `(j, i)`, `j ≥ i`, exists when `i` and `j` share a fluid neighbour.
+pub fn newton_pattern(nl: &NeighborList, n_mobile: usize) -> SymmetricMatrix {
+    let cols: Vec<Vec<usize>> = (0..n_mobile)
+        .into_par_iter()
+        .map(|i| {
+            let mut rows = Vec::with_capacity(64);
+            for &k in nl.of(i) {
+                let k = k as usize;
+                if k >= n_mobile {
+                    continue;
+                }
+                for &j in nl.of(k) {
+                    let j = j as usize;
+                    if j >= i && j < n_mobile {
+                        rows.push(j);
+                    }
+                }
+            }
+            rows.sort_unstable();
+            rows.dedup();
+            rows
+        })
+        .collect();
+    let mut m = SymmetricMatrix {
+        n: n_mobile,
+        ..Default::default()
+    };
+    m.col_ptr.reserve(n_mobile + 1);
+    m.col_ptr.push(0);
+    for (i, c) in cols.iter().enumerate() {
+        m.diag.push(m.row_idx.len());
+        debug_assert_eq!(c.first(), Some(&i));
+        m.row_idx.extend_from_slice(c);
+        m.col_ptr.push(m.row_idx.len());
+    }
+    m.values = vec![0.0; m.row_idx.len()];
+    m
+}
+
+/// Fills the values of `A = G M⁻¹ Gᵀ` (constraints masked by `active`: an inactive
+/// constraint gets an identity row and column, so the pattern never changes).
+/// `entry_col[s]` is the column of stored entry `s`.
+pub fn assemble_newton_matrix<const D: usize>(
+    model: &FluidModel<D>,
+    nl: &NeighborList,
+    geom: &Geometry<D>,
+    active: &[bool],
+    entry_col: &[u32],
+    a: &mut SymmetricMatrix,
+) {
+    let nm = model.n_mobile;
+    let row_idx = &a.row_idx;
+    a.values.par_iter_mut().enumerate().for_each(|(s, v)| {
+        let i = entry_col[s] as usize;
+        let j = row_idx[s];
+        if !active[i] || !active[j] {
+            *v = if i == j { 1.0 } else { 0.0 };
+            return;
+        }
+        // A_ij = Σ_k (∂g_i/∂q_k)·(∂g_j/∂q_k)/m_k over fluid k in both lists (merge walk).
+        let (ri, rj) = (nl.range(i), nl.range(j));
+        let (mut si, mut sj) = (ri.start, rj.start);
+        let mut acc = 0.0;
+        while si < ri.end && sj < rj.end {
+            let ki = nl.index[si] as usize;
+            let kj = nl.index[sj] as usize;
+            if ki < kj {
+                si += 1;
+            } else if kj < ki {
+                sj += 1;
+            } else {
+                let k = ki;
+                if k < nm {
+                    let mk = model.mass[k];
+                    let gik = if k == i {
+                        geom.g_self[i]
+                    } else {
+                        geom.e[si] * (geom.c[i] * mk * geom.dw[si])
+                    };
+                    let gjk = if k == j {
+                        geom.g_self[j]
+                    } else {
+                        geom.e[sj] * (geom.c[j] * mk * geom.dw[sj])
+                    };
+                    acc += gik.dot(&gjk) / mk;
+                }
+                si += 1;
+                sj += 1;
+            }
+        }
+        *v = acc;
+    });
+}

@@ -1,0 +1,26 @@
+//! # hpm-core
+//!
+//! The Hamiltonian particle method of Suzuki & Koshizuka for incompressible free-surface
+//! fluids: a discrete Lagrangian with holonomic density constraints, integrated by RATTLE
+//! with Newton–Raphson on sparse faer factorisations. One code path for 2D and 3D
+//! (const generic `D`).
+
+pub mod diagnostics;
+pub mod domain;
+pub mod error;
+pub mod fluid;
+pub mod kernel;
+pub mod neighbors;
+pub mod scenes;
+pub mod simulation;
+pub mod solver;
+
+/// A point or vector in `D` dimensions.
+pub type Vector<const D: usize> = nalgebra::SVector<f64, D>;
+
+pub use diagnostics::{PhaseTimers, StepDiagnostics};
+pub use domain::Domain;
+pub use error::{HpmError, Result};
+pub use kernel::{Kernel, KernelKind};
+pub use simulation::{Config, FreeSurface, Kind, ParticleInput, Simulation};
+pub use solver::LinearSolverKind;

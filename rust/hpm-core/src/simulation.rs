@@ -1,0 +1,1043 @@
+//! A fluid simulation advanced by RATTLE (paper §2(4)).
+//!
+//! One step, with `F = −∇U` (gravity), `A(q) = G(q) M⁻¹ G(q)ᵀ`:
+//! 1. `p* = pⁿ + Δt/2 F`, `q* = qⁿ + Δt M⁻¹ p*`;
+//! 2. Newton–Raphson for `λ^{n+1/2}`: `g(q* − Δt²/2 M⁻¹ G(qⁿ)ᵀ λ) = 0`, with the Newton
+//!    matrix `Δt²/2 A(qⁿ)` (a quasi-Newton: the exact Jacobian is `G(q^{n+1}) M⁻¹ G(qⁿ)ᵀ`,
+//!    which differs by O(Δt)); the factorisation of `A(qⁿ)` comes from the previous step;
+//! 3. `p^{n+1/2} = p* − Δt/2 G(qⁿ)ᵀ λ^{n+1/2}`, `q^{n+1}` from the last Newton iterate;
+//! 4. factorise `A(q^{n+1})` and solve for `λ^{n+1}` so that
+//!    `G(q^{n+1}) M⁻¹ p^{n+1} = 0` with `p^{n+1} = p^{n+1/2} + Δt/2 F − Δt/2 G(q^{n+1})ᵀ λ^{n+1}`.
+//!
+//! Everything is computed into scratch and committed only when the step succeeded, so a
+//! failed step leaves the simulation at its last good state.
+
+use crate::diagnostics::{timed, PhaseTimers, StepDiagnostics};
+use crate::domain::Domain;
+use crate::error::{invalid, HpmError, Result};
+use crate::fluid::{assemble_newton_matrix, newton_pattern, FluidModel, Geometry};
+use crate::kernel::{Kernel, KernelKind};
+use crate::neighbors::NeighborList;
+use crate::solver::{Cholesky, JacobiCg, LinearSolverKind, SymmetricMatrix};
+use crate::Vector;
+use faer::Par;
+use rayon::prelude::*;
+use std::sync::Arc;
+use std::time::Instant;
+
+/// How the free surface is treated.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FreeSurface {
+    /// `ρ0_i = ρ_i(q⁰)`: every particle keeps its own initial density (smooth manifold).
+    Reference,
+    /// `ρ_i ≤ ρ0`, `λ_i ≥ 0`, complementarity; for flows whose topology changes.
+    Unilateral,
+}
+
+impl FreeSurface {
+    pub fn parse(name: &str) -> Result<Self> {
+        match name {
+            "reference" => Ok(Self::Reference),
+            "unilateral" => Ok(Self::Unilateral),
+            other => invalid(format!(
+                "unknown free-surface mode {other:?}; expected \"reference\" or \"unilateral\""
+            )),
+        }
+    }
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Reference => "reference",
+            Self::Unilateral => "unilateral",
+        }
+    }
+}
+
+/// Parameters of a simulation.
+#[derive(Clone, Debug)]
+pub struct Config<const D: usize> {
+    /// Time step.
+    pub dt: f64,
+    /// Gravitational acceleration.
+    pub gravity: Vector<D>,
+    /// Initial particle spacing (sets the kernel radius and the default volumes).
+    pub spacing: f64,
+    pub kernel: KernelKind,
+    /// Kernel support radius in units of `spacing`.
+    pub support: f64,
+    /// Newton tolerance on `max_i |g_i|/V_i`.
+    pub tolerance: f64,
+    pub max_newton: usize,
+    pub free_surface: FreeSurface,
+    /// Rest density for the unilateral mode (default: the largest initial fluid density).
+    pub rest_density: Option<f64>,
+    pub linear_solver: LinearSolverKind,
+    /// Verlet skin as a fraction of the support radius.
+    pub skin: f64,
+    /// CG relative tolerance and iteration cap.
+    pub cg_tolerance: f64,
+    pub cg_max_iterations: usize,
+    /// Worker threads (0: all cores).
+    pub threads: usize,
+}
+
+impl<const D: usize> Config<D> {
+    /// Defaults for a given spacing and time step.
+    pub fn new(spacing: f64, dt: f64) -> Self {
+        Self {
+            dt,
+            gravity: Vector::<D>::zeros(),
+            spacing,
+            kernel: KernelKind::WendlandC2,
+            support: 2.5,
+            tolerance: 1e-10,
+            max_newton: 50,
+            free_surface: FreeSurface::Reference,
+            rest_density: None,
+            linear_solver: LinearSolverKind::Cholesky,
+            skin: 0.3,
+            cg_tolerance: 1e-12,
+            cg_max_iterations: 5000,
+            threads: 0,
+        }
+    }
+
+    fn validate(&self) -> Result<()> {
+        if !(self.dt.is_finite() && self.dt > 0.0) {
+            return invalid(format!("time step dt must be positive and finite, got {}", self.dt));
+        }
+        if !(self.spacing.is_finite() && self.spacing > 0.0) {
+            return invalid(format!("spacing must be positive and finite, got {}", self.spacing));
+        }
+        if !(self.support.is_finite() && self.support >= 1.0) {
+            return invalid(format!(
+                "kernel support radius must be at least one particle spacing, got {} spacings",
+                self.support
+            ));
+        }
+        if self.support > 20.0 {
+            return invalid(format!("kernel support of {} spacings is absurdly large", self.support));
+        }
+        if !self.gravity.iter().all(|g| g.is_finite()) {
+            return invalid("gravity must be finite");
+        }
+        if !(self.tolerance.is_finite() && self.tolerance > 0.0 && self.tolerance < 1.0) {
+            return invalid(format!("Newton tolerance must lie in (0, 1), got {}", self.tolerance));
+        }
+        if self.max_newton == 0 || self.max_newton > 10_000 {
+            return invalid(format!("max_newton must lie in 1..=10000, got {}", self.max_newton));
+        }
+        if !(self.skin.is_finite() && (0.0..=2.0).contains(&self.skin)) {
+            return invalid(format!("skin must lie in [0, 2] support radii, got {}", self.skin));
+        }
+        if !(self.cg_tolerance.is_finite() && self.cg_tolerance > 0.0 && self.cg_tolerance < 1.0) {
+            return invalid(format!("cg_tolerance must lie in (0, 1), got {}", self.cg_tolerance));
+        }
+        if let Some(r) = self.rest_density {
+            if !(r.is_finite() && r > 0.0) {
+                return invalid(format!("rest density must be positive, got {r}"));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Particle kinds.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Kind {
+    Fluid,
+    Wall,
+}
+
+/// Initial particle data, in the user's order.
+#[derive(Clone, Debug)]
+pub struct ParticleInput<const D: usize> {
+    pub positions: Vec<Vector<D>>,
+    pub velocities: Vec<Vector<D>>,
+    pub masses: Vec<f64>,
+    pub kinds: Vec<Kind>,
+    /// Particle volumes `V_i` (default `spacing^D`).
+    pub volumes: Option<Vec<f64>>,
+}
+
+enum Factor {
+    None,
+    Cholesky(Box<Cholesky>),
+}
+
+/// Scratch for one step; reused, never reallocated while the pattern holds.
+#[derive(Default)]
+struct Scratch<const D: usize> {
+    q_star: Vec<Vector<D>>,
+    q_new: Vec<Vector<D>>,
+    p_half: Vec<Vector<D>>,
+    force: Vec<Vector<D>>,
+    rho: Vec<f64>,
+    rhs: Vec<f64>,
+    delta: Vec<f64>,
+    lambda: Vec<f64>,
+    velocity: Vec<Vector<D>>,
+}
+
+/// The simulation: state, model, neighbour lists, linear solver and diagnostics.
+pub struct Simulation<const D: usize> {
+    config: Config<D>,
+    model: FluidModel<D>,
+    /// Internal index → user index.
+    order: Vec<usize>,
+    /// Positions of all particles (fluid first, then walls).
+    q: Vec<Vector<D>>,
+    /// Momenta of the fluid particles.
+    p: Vec<Vector<D>>,
+    /// `λ^{n+1/2}` of the last step (Newton warm start).
+    lambda_half: Vec<f64>,
+    /// `λ^{n}`: the pressure from the last momentum projection.
+    pressure: Vec<f64>,
+    active: Vec<bool>,
+    step: u64,
+    time: f64,
+    nl: NeighborList,
+    slot_owner: Vec<u32>,
+    q_at_build: Vec<Vector<D>>,
+    geom: Geometry<D>,
+    geom_new: Geometry<D>,
+    matrix: SymmetricMatrix,
+    entry_col: Vec<u32>,
+    factor: Factor,
+    /// Whether `factor`/`matrix` hold `A(qⁿ)` with the current active set.
+    factor_valid: bool,
+    cg: JacobiCg,
+    scratch: Scratch<D>,
+    pool: Arc<rayon::ThreadPool>,
+    history: Vec<StepDiagnostics>,
+    timers: PhaseTimers,
+    rebuilds: u64,
+}
+
+fn check_finite<const D: usize>(v: &[Vector<D>], what: &str, order: &[usize]) -> Result<()> {
+    for (i, x) in v.iter().enumerate() {
+        if !x.iter().all(|c| c.is_finite()) {
+            return invalid(format!("{what} of particle {} are not finite", order[i]));
+        }
+    }
+    Ok(())
+}
+
+impl<const D: usize> Simulation<D> {
+    /// Builds a simulation, validating every input.
+    pub fn new(input: ParticleInput<D>, domain: Domain<D>, config: Config<D>) -> Result<Self> {
+        config.validate()?;
+        let n = input.positions.len();
+        if input.velocities.len() != n || input.masses.len() != n || input.kinds.len() != n {
+            return invalid(format!(
+                "particle arrays disagree in length: {} positions, {} velocities, {} masses, {} kinds",
+                n,
+                input.velocities.len(),
+                input.masses.len(),
+                input.kinds.len()
+            ));
+        }
+        if let Some(v) = &input.volumes {
+            if v.len() != n {
+                return invalid(format!("{} volumes for {} particles", v.len(), n));
+            }
+        }
+        // Fluid first, then walls; stable within each kind.
+        let mut order: Vec<usize> = (0..n).filter(|&i| input.kinds[i] == Kind::Fluid).collect();
+        let n_mobile = order.len();
+        if n_mobile == 0 {
+            return invalid("the scene has no fluid particles");
+        }
+        order.extend((0..n).filter(|&i| input.kinds[i] == Kind::Wall));
+        let mut q: Vec<Vector<D>> = order.iter().map(|&i| input.positions[i]).collect();
+        let vel: Vec<Vector<D>> = order[..n_mobile].iter().map(|&i| input.velocities[i]).collect();
+        let mass: Vec<f64> = order.iter().map(|&i| input.masses[i]).collect();
+        check_finite(&q, "positions", &order)?;
+        check_finite(&vel, "velocities", &order)?;
+        for (i, &m) in mass.iter().enumerate() {
+            if !(m.is_finite() && m > 0.0) {
+                return invalid(format!("mass of particle {} must be positive and finite, got {m}", order[i]));
+            }
+        }
+        let default_volume = config.spacing.powi(D as i32);
+        let volume: Vec<f64> = match &input.volumes {
+            Some(v) => order[..n_mobile].iter().map(|&i| v[i]).collect(),
+            None => vec![default_volume; n_mobile],
+        };
+        for (i, &v) in volume.iter().enumerate() {
+            if !(v.is_finite() && v > 0.0) {
+                return invalid(format!("volume of particle {} must be positive and finite, got {v}", order[i]));
+            }
+        }
+        for (i, x) in q.iter().enumerate() {
+            if !domain.contains_periodic(x) {
+                return invalid(format!(
+                    "particle {} at {:?} lies outside the periodic box [{:?}, {:?})",
+                    order[i],
+                    x.as_slice(),
+                    domain.lo.as_slice(),
+                    domain.hi.as_slice()
+                ));
+            }
+        }
+        for a in 0..D {
+            if domain.periodic[a] && config.gravity[a] != 0.0 {
+                return invalid(format!(
+                    "gravity has a component along periodic axis {a}: the potential energy would \
+                     not be single-valued"
+                ));
+            }
+        }
+        for x in q.iter_mut() {
+            *x = domain.wrap(*x);
+        }
+        let kernel = Kernel::<D>::new(config.kernel, config.support * config.spacing)?;
+        let threads = if config.threads == 0 {
+            std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)
+        } else {
+            config.threads
+        };
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .map_err(|e| HpmError::InvalidInput(format!("cannot start {threads} threads: {e}")))?;
+        let p: Vec<Vector<D>> = vel.iter().zip(&mass).map(|(v, m)| v * *m).collect();
+        let model = FluidModel {
+            kernel,
+            domain,
+            mass,
+            n_mobile,
+            volume,
+            rho0: vec![0.0; n_mobile],
+        };
+        let cg = JacobiCg::new(config.cg_tolerance, config.cg_max_iterations);
+        let mut sim = Self {
+            config,
+            model,
+            order,
+            q,
+            p,
+            lambda_half: vec![0.0; n_mobile],
+            pressure: vec![0.0; n_mobile],
+            active: vec![true; n_mobile],
+            step: 0,
+            time: 0.0,
+            nl: NeighborList::default(),
+            slot_owner: Vec::new(),
+            q_at_build: Vec::new(),
+            geom: Geometry::default(),
+            geom_new: Geometry::default(),
+            matrix: SymmetricMatrix::default(),
+            entry_col: Vec::new(),
+            factor: Factor::None,
+            factor_valid: false,
+            cg,
+            scratch: Scratch::default(),
+            pool: Arc::new(pool),
+            history: Vec::new(),
+            timers: PhaseTimers::default(),
+            rebuilds: 0,
+        };
+        let pool = sim.pool.clone();
+        pool.install(|| sim.initialise())?;
+        Ok(sim)
+    }
+
+    fn initialise(&mut self) -> Result<()> {
+        self.rebuild_neighbors()?;
+        // Coincident particles make ρ's gradient undefined: reject them.
+        let tiny = 1e-6 * self.config.spacing;
+        for i in 0..self.model.n_mobile {
+            for s in self.nl.range(i) {
+                let j = self.nl.index[s] as usize;
+                if j != i {
+                    let r = self.model.domain.min_image(self.q[j] - self.q[i]).norm();
+                    if r < tiny {
+                        return invalid(format!(
+                            "particles {} and {} coincide (distance {r:e})",
+                            self.order[i], self.order[j]
+                        ));
+                    }
+                }
+            }
+        }
+        // Reference densities: the initial configuration defines ρ0_i (both modes start
+        // from the initial density field).
+        let nm = self.model.n_mobile;
+        self.model.rho0 = vec![1.0; nm];
+        let mut rho = vec![0.0; nm];
+        self.model.density(&self.q, &self.nl, &mut rho);
+        match self.config.free_surface {
+            FreeSurface::Reference => self.model.rho0.copy_from_slice(&rho),
+            FreeSurface::Unilateral => {
+                let rest = self
+                    .config
+                    .rest_density
+                    .unwrap_or_else(|| rho.iter().cloned().fold(0.0, f64::max));
+                for (i, &r) in rho.iter().enumerate() {
+                    if r > rest * (1.0 + 1e-9) {
+                        return invalid(format!(
+                            "particle {} starts compressed: density {r} above the rest density {rest}",
+                            self.order[i]
+                        ));
+                    }
+                }
+                self.model.rho0 = vec![rest; nm];
+                for (a, &r) in self.active.iter_mut().zip(&rho) {
+                    *a = r >= rest * (1.0 - self.config.tolerance);
+                }
+            }
+        }
+        let mut geom = std::mem::take(&mut self.geom);
+        self.model.geometry(&self.q, &self.nl, &self.slot_owner, &mut geom);
+        self.geom = geom;
+        self.analyse_pattern()?;
+        self.assemble_and_factor(false)?;
+        // Put the initial momenta on the tangent space (RATTLE's phase space T*M), and take
+        // the hydrostatic-like multiplier as the initial pressure and Newton warm start.
+        let gravity = self.config.gravity;
+        let dt = self.config.dt;
+        let mut v: Vec<Vector<D>> = (0..nm).map(|i| self.p[i] / self.model.mass[i]).collect();
+        let mut b = vec![0.0; nm];
+        self.model.gradient_times(&self.nl, &self.geom, &v, &mut b);
+        self.mask(&mut b);
+        if b.iter().any(|x| *x != 0.0) {
+            let mut mu = vec![0.0; nm];
+            self.solve(&b, &mut mu).map_err(|reason| HpmError::LinearSolver { step: 0, reason })?;
+            let mut f = vec![Vector::<D>::zeros(); nm];
+            self.model.gradient_transpose(&self.nl, &self.geom, &mu, &mut f);
+            for i in 0..nm {
+                self.p[i] -= f[i];
+            }
+        }
+        for (i, vi) in v.iter_mut().enumerate() {
+            *vi = gravity * (0.5 * dt);
+            let _ = i;
+        }
+        self.model.gradient_times(&self.nl, &self.geom, &v, &mut b);
+        for x in b.iter_mut() {
+            *x *= 2.0 / dt;
+        }
+        self.mask(&mut b);
+        let mut mu = vec![0.0; nm];
+        self.solve(&b, &mut mu).map_err(|reason| HpmError::LinearSolver { step: 0, reason })?;
+        self.pressure.copy_from_slice(&mu);
+        self.lambda_half.copy_from_slice(&mu);
+        let d = self.measure(&rho_residual(&self.model, &self.geom.rho, &self.active), 0, 0, 1, false);
+        self.history.push(d);
+        Ok(())
+    }
+
+    fn mask(&self, b: &mut [f64]) {
+        for (x, &a) in b.iter_mut().zip(&self.active) {
+            if !a {
+                *x = 0.0;
+            }
+        }
+    }
+
+    fn rebuild_neighbors(&mut self) -> Result<()> {
+        let cutoff = self.model.kernel.radius() * (1.0 + self.config.skin);
+        let t0 = Instant::now();
+        self.nl = NeighborList::build(&self.q, self.model.n_mobile, &self.model.domain, cutoff)?;
+        self.slot_owner.clear();
+        for i in 0..self.nl.len() {
+            let len = self.nl.range(i).len();
+            self.slot_owner.extend(std::iter::repeat_n(i as u32, len));
+        }
+        self.q_at_build = self.q[..self.model.n_mobile].to_vec();
+        self.timers.neighbor_search += t0.elapsed().as_secs_f64();
+        self.rebuilds += 1;
+        Ok(())
+    }
+
+    fn analyse_pattern(&mut self) -> Result<()> {
+        let t0 = Instant::now();
+        self.matrix = newton_pattern(&self.nl, self.model.n_mobile);
+        self.entry_col.clear();
+        for c in 0..self.matrix.n {
+            let len = self.matrix.col_ptr[c + 1] - self.matrix.col_ptr[c];
+            self.entry_col.extend(std::iter::repeat_n(c as u32, len));
+        }
+        self.factor = match self.config.linear_solver {
+            LinearSolverKind::Cholesky => Factor::Cholesky(Box::new(
+                Cholesky::analyse(&self.matrix, Par::Seq)
+                    .map_err(|reason| HpmError::LinearSolver { step: self.step, reason })?,
+            )),
+            LinearSolverKind::Cg => Factor::None,
+        };
+        self.factor_valid = false;
+        self.timers.symbolic_analysis += t0.elapsed().as_secs_f64();
+        Ok(())
+    }
+
+    /// Assembles `A` from `geom` (or `geom_new`) and factorises it.
+    fn assemble_and_factor(&mut self, use_new: bool) -> Result<()> {
+        let geom = if use_new { &self.geom_new } else { &self.geom };
+        timed(&mut self.timers.assembly, || {
+            assemble_newton_matrix(
+                &self.model,
+                &self.nl,
+                geom,
+                &self.active,
+                &self.entry_col,
+                &mut self.matrix,
+            )
+        });
+        if let Factor::Cholesky(ch) = &mut self.factor {
+            let t0 = Instant::now();
+            let res = ch.factor(&self.matrix);
+            self.timers.factorization += t0.elapsed().as_secs_f64();
+            if let Err(reason) = res {
+                self.factor_valid = false;
+                return Err(HpmError::LinearSolver { step: self.step + 1, reason });
+            }
+        }
+        self.factor_valid = true;
+        Ok(())
+    }
+
+    /// Solves `A x = b` with the current matrix. Returns solver iterations.
+    fn solve(&mut self, b: &[f64], x: &mut [f64]) -> std::result::Result<u32, String> {
+        let t0 = Instant::now();
+        let it = match &mut self.factor {
+            Factor::Cholesky(ch) => {
+                x.copy_from_slice(b);
+                ch.solve_in_place(x);
+                1
+            }
+            Factor::None => {
+                x.iter_mut().for_each(|v| *v = 0.0);
+                self.cg.solve(&self.matrix, b, x)? as u32
+            }
+        };
+        self.timers.solves += t0.elapsed().as_secs_f64();
+        Ok(it)
+    }
+
+    /// Advances `n` steps; stops at the first error with the state of the last good step.
+    pub fn advance(&mut self, n: u64) -> Result<()> {
+        for _ in 0..n {
+            self.step_once()?;
+        }
+        Ok(())
+    }
+
+    /// One RATTLE step.
+    pub fn step_once(&mut self) -> Result<()> {
+        let pool = self.pool.clone();
+        let t0 = Instant::now();
+        let out = pool.install(|| self.step_inner());
+        self.timers.total += t0.elapsed().as_secs_f64();
+        out
+    }
+
+    fn max_displacement(&self, q: &[Vector<D>]) -> f64 {
+        let dom = &self.model.domain;
+        q[..self.model.n_mobile]
+            .par_iter()
+            .zip(self.q_at_build.par_iter())
+            .map(|(a, b)| dom.min_image(a - b).norm())
+            .reduce(|| 0.0, f64::max)
+    }
+
+    fn step_inner(&mut self) -> Result<()> {
+        let nm = self.model.n_mobile;
+        let dt = self.config.dt;
+        let half_skin = 0.5 * self.config.skin * self.model.kernel.radius();
+        let gravity = self.config.gravity;
+        let mut rebuilt = false;
+        {
+            let s = &mut self.scratch;
+            s.q_star.resize(nm, Vector::<D>::zeros());
+            s.q_new.resize(self.q.len(), Vector::<D>::zeros());
+            s.p_half.resize(nm, Vector::<D>::zeros());
+            s.force.resize(nm, Vector::<D>::zeros());
+            s.rho.resize(nm, 0.0);
+            s.rhs.resize(nm, 0.0);
+            s.delta.resize(nm, 0.0);
+            s.lambda.resize(nm, 0.0);
+            s.velocity.resize(nm, Vector::<D>::zeros());
+        }
+        // 1. Free flight under gravity: q* = qⁿ + Δt M⁻¹ (pⁿ + Δt/2 F).
+        let kick = |p: &Vector<D>, m: f64| p + gravity * (0.5 * dt * m);
+        let mass = &self.model.mass;
+        timed(&mut self.timers.kicks, || {
+            self.scratch
+                .q_star
+                .par_iter_mut()
+                .enumerate()
+                .for_each(|(i, qs)| *qs = self.q[i] + kick(&self.p[i], mass[i]) * (dt / mass[i]));
+        });
+        // The lists must hold every pair that can come within the support during the step.
+        let predicted = self.max_displacement(&self.scratch.q_star);
+        if !predicted.is_finite() {
+            return Err(HpmError::NonFinite { step: self.step + 1, what: "predicted positions".into() });
+        }
+        if predicted > 0.8 * half_skin || !self.factor_valid {
+            if predicted > 0.8 * half_skin {
+                self.rebuild_neighbors()?;
+                let mut geom = std::mem::take(&mut self.geom);
+                timed(&mut self.timers.geometry, || {
+                    self.model.geometry(&self.q, &self.nl, &self.slot_owner, &mut geom)
+                });
+                self.geom = geom;
+                self.analyse_pattern()?;
+                rebuilt = true;
+            }
+            self.assemble_and_factor(false)?;
+        }
+        // 2. Newton–Raphson (quasi-Newton with A(qⁿ)) for λ^{n+1/2}, with an active set in
+        // the unilateral mode.
+        let mut lambda = std::mem::take(&mut self.scratch.lambda);
+        lambda.copy_from_slice(&self.lambda_half);
+        let saved_active = self.active.clone();
+        let result = self.newton(&mut lambda);
+        let (newton_iterations, mut solver_iterations, sweeps) = match result {
+            Ok(v) => v,
+            Err(e) => {
+                self.scratch.lambda = lambda;
+                if self.active != saved_active {
+                    self.active = saved_active;
+                    self.factor_valid = false;
+                }
+                return Err(e);
+            }
+        };
+        // Check the lists stayed valid for q^{n+1}; otherwise redo the step with fresh lists.
+        let disp = self.max_displacement(&self.scratch.q_new);
+        if disp > half_skin {
+            self.scratch.lambda = lambda;
+            self.rebuild_neighbors()?;
+            let mut geom = std::mem::take(&mut self.geom);
+            self.model.geometry(&self.q, &self.nl, &self.slot_owner, &mut geom);
+            self.geom = geom;
+            self.analyse_pattern()?;
+            return self.step_inner();
+        }
+        // 3. Half kick: p^{n+1/2} = p* − Δt/2 G(qⁿ)ᵀ λ^{n+1/2} (force holds Gᵀλ).
+        let mass = &self.model.mass;
+        timed(&mut self.timers.kicks, || {
+            let s = &mut self.scratch;
+            s.p_half.par_iter_mut().enumerate().for_each(|(i, ph)| {
+                *ph = kick(&self.p[i], mass[i]) - s.force[i] * (0.5 * dt);
+            });
+        });
+        // 4. Geometry and factorisation at q^{n+1}, then the momentum projection.
+        let mut geom_new = std::mem::take(&mut self.geom_new);
+        timed(&mut self.timers.geometry, || {
+            self.model.geometry(&self.scratch.q_new, &self.nl, &self.slot_owner, &mut geom_new)
+        });
+        self.geom_new = geom_new;
+        let newton_active = self.active.clone();
+        let mut projection_sweeps = 0;
+        let mut mu = vec![0.0; nm];
+        loop {
+            projection_sweeps += 1;
+            if let Err(e) = self.assemble_and_factor(true) {
+                self.scratch.lambda = lambda;
+                self.active = saved_active;
+                self.factor_valid = false;
+                return Err(e);
+            }
+            // rhs = (2/Δt) G(q^{n+1}) M⁻¹ (p^{n+1/2} + Δt/2 F)
+            {
+                let mass = &self.model.mass;
+                let s = &mut self.scratch;
+                s.velocity
+                    .par_iter_mut()
+                    .enumerate()
+                    .for_each(|(i, v)| *v = kick(&s.p_half[i], mass[i]) / mass[i]);
+                self.model.gradient_times(&self.nl, &self.geom_new, &s.velocity, &mut s.rhs);
+                s.rhs.iter_mut().zip(&self.active).for_each(|(r, &a)| {
+                    *r = if a { *r * 2.0 / dt } else { 0.0 }
+                });
+            }
+            let rhs = std::mem::take(&mut self.scratch.rhs);
+            let res = self.solve(&rhs, &mut mu);
+            self.scratch.rhs = rhs;
+            match res {
+                Ok(it) => solver_iterations += it,
+                Err(reason) => {
+                    self.scratch.lambda = lambda;
+                    self.active = saved_active;
+                    self.factor_valid = false;
+                    return Err(HpmError::LinearSolver { step: self.step + 1, reason });
+                }
+            }
+            if self.config.free_surface == FreeSurface::Reference {
+                break;
+            }
+            // Unilateral: a constraint whose multiplier would pull (μ < 0) is released, so
+            // the particle may leave the surface; repeat until no multiplier is negative.
+            let mut changed = false;
+            for i in 0..nm {
+                if self.active[i] && mu[i] < 0.0 {
+                    self.active[i] = false;
+                    changed = true;
+                }
+            }
+            if !changed || projection_sweeps > 50 {
+                break;
+            }
+        }
+        for (m, &a) in mu.iter_mut().zip(&self.active) {
+            if !a {
+                *m = 0.0;
+            }
+        }
+        let mut p_new = vec![Vector::<D>::zeros(); nm];
+        let mass = &self.model.mass;
+        timed(&mut self.timers.kicks, || {
+            self.model
+                .gradient_transpose(&self.nl, &self.geom_new, &mu, &mut self.scratch.force);
+            let s = &self.scratch;
+            p_new.par_iter_mut().enumerate().for_each(|(i, pn)| {
+                *pn = kick(&s.p_half[i], mass[i]) - s.force[i] * (0.5 * dt);
+            });
+        });
+        if !p_new.iter().all(|p| p.iter().all(|c| c.is_finite()))
+            || !self.scratch.q_new[..nm].iter().all(|q| q.iter().all(|c| c.is_finite()))
+        {
+            self.scratch.lambda = lambda;
+            self.active = saved_active;
+            self.factor_valid = false;
+            return Err(HpmError::NonFinite { step: self.step + 1, what: "positions or momenta".into() });
+        }
+        // Commit.
+        let dom = self.model.domain.clone();
+        for i in 0..nm {
+            self.q[i] = dom.wrap(self.scratch.q_new[i]);
+        }
+        // Keep the build positions in the same periodic image so displacements stay small.
+        self.p = p_new;
+        self.lambda_half.copy_from_slice(&lambda);
+        self.scratch.lambda = lambda;
+        self.pressure.copy_from_slice(&mu);
+        std::mem::swap(&mut self.geom, &mut self.geom_new);
+        // In the unilateral mode the Newton active set of the next step starts from the
+        // constraints that carry pressure now.
+        let _ = newton_active;
+        self.step += 1;
+        self.time = self.step as f64 * dt;
+        let t0 = Instant::now();
+        let residual = rho_residual(&self.model, &self.geom.rho, &self.active);
+        let d = self.measure(
+            &residual,
+            newton_iterations,
+            solver_iterations,
+            sweeps + projection_sweeps - 1,
+            rebuilt,
+        );
+        self.history.push(d);
+        self.timers.diagnostics += t0.elapsed().as_secs_f64();
+        Ok(())
+    }
+
+    /// Newton–Raphson on `g(q* − Δt²/2 M⁻¹ Gᵀ λ) = 0`. Leaves `q_new`, `force = Gᵀλ`.
+    /// Returns (Newton iterations, solver iterations, active-set sweeps).
+    fn newton(&mut self, lambda: &mut [f64]) -> Result<(u32, u32, u32)> {
+        let nm = self.model.n_mobile;
+        let dt = self.config.dt;
+        let tol = self.config.tolerance;
+        let unilateral = self.config.free_surface == FreeSurface::Unilateral;
+        let mut total_it = 0u32;
+        let mut solver_it = 0u32;
+        let mut sweeps = 0u32;
+        for (l, &a) in lambda.iter_mut().zip(&self.active) {
+            if !a || (unilateral && *l < 0.0) {
+                *l = 0.0;
+            }
+        }
+        loop {
+            sweeps += 1;
+            let mut it = 0usize;
+            let mut last = f64::INFINITY;
+            loop {
+                // q = q* − Δt²/2 M⁻¹ Gᵀ λ and its densities.
+                {
+                    let s = &mut self.scratch;
+                    timed(&mut self.timers.kicks, || {
+                        self.model.gradient_transpose(&self.nl, &self.geom, lambda, &mut s.force);
+                        let mass = &self.model.mass;
+                        s.q_new[..nm].par_iter_mut().enumerate().for_each(|(i, qn)| {
+                            *qn = s.q_star[i] - s.force[i] * (0.5 * dt * dt / mass[i]);
+                        });
+                    });
+                    s.q_new[nm..].copy_from_slice(&self.q[nm..]);
+                    timed(&mut self.timers.newton_density, || {
+                        self.model.density(&s.q_new, &self.nl, &mut s.rho)
+                    });
+                }
+                let model = &self.model;
+                let active = &self.active;
+                let s = &mut self.scratch;
+                // Residual on the active constraints (inactive ones must stay g ≤ 0).
+                let mut res = 0.0f64;
+                for i in 0..nm {
+                    let r = 1.0 - model.rho0[i] / s.rho[i];
+                    s.rhs[i] = if active[i] { model.volume[i] * r } else { 0.0 };
+                    if active[i] {
+                        res = res.max(r.abs());
+                    }
+                    if !r.is_finite() {
+                        res = f64::NAN;
+                    }
+                }
+                if res.is_nan() {
+                    return Err(HpmError::NonFinite {
+                        step: self.step + 1,
+                        what: format!("density during Newton iteration {it}"),
+                    });
+                }
+                if res <= tol {
+                    break;
+                }
+                if it >= self.config.max_newton || (it > 5 && res > 10.0 * last.max(tol)) {
+                    return Err(HpmError::NewtonNotConverged {
+                        step: self.step,
+                        residual: res,
+                        iterations: total_it as usize + it,
+                        tolerance: tol,
+                    });
+                }
+                last = res;
+                let rhs = std::mem::take(&mut self.scratch.rhs);
+                let mut delta = std::mem::take(&mut self.scratch.delta);
+                let r = self.solve(&rhs, &mut delta);
+                self.scratch.rhs = rhs;
+                let scale = 2.0 / (dt * dt);
+                for (l, d) in lambda.iter_mut().zip(&delta) {
+                    *l += scale * d;
+                }
+                self.scratch.delta = delta;
+                solver_it += r.map_err(|reason| HpmError::LinearSolver { step: self.step + 1, reason })?;
+                it += 1;
+            }
+            total_it += it as u32;
+            if !unilateral {
+                return Ok((total_it, solver_it, sweeps));
+            }
+            // Active-set update: release pulling constraints, add violated ones.
+            let mut changed = false;
+            for i in 0..nm {
+                let r = 1.0 - self.model.rho0[i] / self.scratch.rho[i];
+                if self.active[i] && lambda[i] < 0.0 {
+                    self.active[i] = false;
+                    lambda[i] = 0.0;
+                    changed = true;
+                } else if !self.active[i] && r > tol {
+                    self.active[i] = true;
+                    changed = true;
+                }
+            }
+            if !changed {
+                return Ok((total_it, solver_it, sweeps));
+            }
+            if sweeps > 100 {
+                return Err(HpmError::NewtonNotConverged {
+                    step: self.step,
+                    residual: f64::NAN,
+                    iterations: total_it as usize,
+                    tolerance: tol,
+                });
+            }
+            self.assemble_and_factor(false)?;
+        }
+    }
+
+    fn measure(
+        &self,
+        residual: &(f64, f64, u32),
+        newton: u32,
+        solver: u32,
+        sweeps: u32,
+        rebuilt: bool,
+    ) -> StepDiagnostics {
+        let nm = self.model.n_mobile;
+        let g = self.config.gravity;
+        let mut ek = 0.0;
+        let mut ep = 0.0;
+        let mut mom = [0.0; 3];
+        let mut ang = [0.0; 3];
+        // Sequential sums in index order: independent of the thread count.
+        for i in 0..nm {
+            let m = self.model.mass[i];
+            let p = &self.p[i];
+            let q = &self.q[i];
+            ek += p.norm_squared() / (2.0 * m);
+            ep -= m * g.dot(q);
+            for a in 0..D {
+                mom[a] += p[a];
+            }
+            if D == 2 {
+                ang[2] += q[0] * p[1] - q[1] * p[0];
+            } else {
+                ang[0] += q[1] * p[2] - q[2] * p[1];
+                ang[1] += q[2] * p[0] - q[0] * p[2];
+                ang[2] += q[0] * p[1] - q[1] * p[0];
+            }
+        }
+        StepDiagnostics {
+            step: self.step,
+            time: self.time,
+            e_kinetic: ek,
+            e_potential: ep,
+            e_total: ek + ep,
+            momentum: mom,
+            angular_momentum: ang,
+            residual_max: residual.0,
+            residual_rms: residual.1,
+            newton_iterations: newton,
+            solver_iterations: solver,
+            active_set_sweeps: sweeps,
+            active_constraints: residual.2,
+            rebuilt,
+        }
+    }
+
+    // ---- accessors -------------------------------------------------------------------
+
+    pub fn config(&self) -> &Config<D> {
+        &self.config
+    }
+    pub fn step_count(&self) -> u64 {
+        self.step
+    }
+    pub fn time(&self) -> f64 {
+        self.time
+    }
+    pub fn n_particles(&self) -> usize {
+        self.q.len()
+    }
+    pub fn n_fluid(&self) -> usize {
+        self.model.n_mobile
+    }
+    pub fn history(&self) -> &[StepDiagnostics] {
+        &self.history
+    }
+    pub fn clear_history(&mut self) {
+        self.history.clear();
+    }
+    pub fn timers(&self) -> &PhaseTimers {
+        &self.timers
+    }
+    pub fn rebuilds(&self) -> u64 {
+        self.rebuilds
+    }
+    pub fn kernel(&self) -> &Kernel<D> {
+        &self.model.kernel
+    }
+    pub fn domain(&self) -> &Domain<D> {
+        &self.model.domain
+    }
+    /// Rows stored in the Newton matrix and entries of its Cholesky factor.
+    pub fn matrix_stats(&self) -> (usize, usize, usize) {
+        let l = match &self.factor {
+            Factor::Cholesky(c) => c.factor_nnz(),
+            Factor::None => 0,
+        };
+        (self.matrix.n, self.matrix.nnz(), l)
+    }
+
+    /// Internal index → user index.
+    pub fn order(&self) -> &[usize] {
+        &self.order
+    }
+    /// Positions in internal order (fluid first).
+    pub fn positions_internal(&self) -> &[Vector<D>] {
+        &self.q
+    }
+    /// Fluid momenta in internal order.
+    pub fn momenta_internal(&self) -> &[Vector<D>] {
+        &self.p
+    }
+    pub fn masses_internal(&self) -> &[f64] {
+        &self.model.mass
+    }
+    /// Pressure `λ^{n}` of the fluid particles, internal order.
+    pub fn pressure_internal(&self) -> &[f64] {
+        &self.pressure
+    }
+    /// Density `ρ_i` of the fluid particles, internal order.
+    pub fn density_internal(&self) -> &[f64] {
+        &self.geom.rho
+    }
+    /// Reference density `ρ0_i`, internal order.
+    pub fn rest_density_internal(&self) -> &[f64] {
+        &self.model.rho0
+    }
+    /// Constraint activity, internal order.
+    pub fn active_internal(&self) -> &[bool] {
+        &self.active
+    }
+
+    /// Values of a user-ordered per-particle quantity: `fluid` for fluid particles,
+    /// `wall` for walls.
+    pub fn gather_user<T: Copy>(&self, fluid: &[T], wall: T) -> Vec<T> {
+        let mut out = vec![wall; self.q.len()];
+        for (k, &u) in self.order.iter().enumerate() {
+            if k < self.model.n_mobile {
+                out[u] = fluid[k];
+            }
+        }
+        out
+    }
+
+    /// Positions in the user's order.
+    pub fn positions(&self) -> Vec<Vector<D>> {
+        let mut out = vec![Vector::<D>::zeros(); self.q.len()];
+        for (k, &u) in self.order.iter().enumerate() {
+            out[u] = self.q[k];
+        }
+        out
+    }
+
+    /// Velocities in the user's order (walls zero).
+    pub fn velocities(&self) -> Vec<Vector<D>> {
+        let v: Vec<Vector<D>> =
+            (0..self.model.n_mobile).map(|i| self.p[i] / self.model.mass[i]).collect();
+        self.gather_user(&v, Vector::<D>::zeros())
+    }
+
+    /// Kernel-smoothed volume fraction `Σ_j V_j f(|x − q_j|)` at arbitrary points
+    /// (fluid particles only), used to locate the free surface.
+    pub fn colour(&self, points: &[Vector<D>]) -> Vec<f64> {
+        let k = self.model.kernel;
+        let r = k.radius();
+        let nm = self.model.n_mobile;
+        let dom = &self.model.domain;
+        let q = &self.q[..nm];
+        let vol = &self.model.volume;
+        self.pool.install(|| {
+            points
+                .par_iter()
+                .map(|x| {
+                    let mut acc = 0.0;
+                    for (j, qj) in q.iter().enumerate() {
+                        let d = dom.min_image(qj - x);
+                        if d.iter().all(|c| c.abs() < r) {
+                            acc += vol[j] * k.value(d.norm());
+                        }
+                    }
+                    acc
+                })
+                .collect()
+        })
+    }
+}
+
+/// `(max |g_i|/V_i, rms g_i/V_i, active count)` over the active constraints.
+fn rho_residual<const D: usize>(model: &FluidModel<D>, rho: &[f64], active: &[bool]) -> (f64, f64, u32) {
+    let mut mx = 0.0f64;
+    let mut ss = 0.0;
+    let mut n = 0u32;
+    for i in 0..model.n_mobile {
+        if active[i] {
+            let r = 1.0 - model.rho0[i] / rho[i];
+            mx = mx.max(r.abs());
+            ss += r * r;
+            n += 1;
+        }
+    }
+    (mx, if n > 0 { (ss / n as f64).sqrt() } else { 0.0 }, n)
+}

@@ -1,0 +1,316 @@
+//! Sparse symmetric positive definite solves of `G M⁻¹ Gᵀ x = b` (the Newton matrix and the
+//! momentum-projection matrix of RATTLE) through faer.
+//!
+//! Two solvers share one matrix storage:
+//! - [`Cholesky`]: faer's sparse `LLᵀ` (AMD ordering, simplicial or supernodal chosen by
+//!   faer), with the symbolic analysis done once per sparsity pattern and only the
+//!   numeric factorisation repeated;
+//! - [`JacobiCg`]: conjugate gradients preconditioned by the diagonal, with deterministic
+//!   (fixed-order) reductions; no factorisation at all, useful where fill-in is large.
+
+use crate::error::HpmError;
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::linalg::cholesky::llt::factor::LltRegularization;
+use faer::sparse::linalg::cholesky::{
+    factorize_symbolic_cholesky, CholeskySymbolicParams, LltRef, SymbolicCholesky,
+    SymmetricOrdering,
+};
+use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
+use faer::{Conj, MatMut, Par, Side};
+use rayon::prelude::*;
+
+/// A symmetric matrix stored as its lower triangle in compressed sparse columns
+/// (equivalently: the upper triangle by rows), row indices sorted within each column.
+#[derive(Clone, Debug, Default)]
+pub struct SymmetricMatrix {
+    pub n: usize,
+    pub col_ptr: Vec<usize>,
+    pub row_idx: Vec<usize>,
+    pub values: Vec<f64>,
+    /// Position of the diagonal entry of each column (the first entry of the column).
+    pub diag: Vec<usize>,
+}
+
+impl SymmetricMatrix {
+    /// Number of stored entries.
+    pub fn nnz(&self) -> usize {
+        self.row_idx.len()
+    }
+
+    fn faer_ref(&self) -> SparseColMatRef<'_, usize, f64> {
+        let sym =
+            SymbolicSparseColMatRef::new_checked(self.n, self.n, &self.col_ptr, None, &self.row_idx);
+        SparseColMatRef::new(sym, &self.values)
+    }
+
+    /// `y = A x` using both triangles; rows in parallel, deterministic.
+    pub fn mul(&self, x: &[f64], y: &mut [f64]) {
+        // y_i = Σ_{j≥i} A_ji x_j (column i of the lower part)  +  Σ_{j<i} A_ij x_j.
+        // The second sum needs the transpose; form it column by column sequentially
+        // into y first (deterministic), then add the parallel column dots.
+        y.iter_mut().for_each(|v| *v = 0.0);
+        for c in 0..self.n {
+            let xc = x[c];
+            for s in self.col_ptr[c] + 1..self.col_ptr[c + 1] {
+                y[self.row_idx[s]] += self.values[s] * xc;
+            }
+        }
+        y.par_iter_mut().enumerate().for_each(|(c, yc)| {
+            let mut acc = 0.0;
+            for s in self.col_ptr[c]..self.col_ptr[c + 1] {
+                acc += self.values[s] * x[self.row_idx[s]];
+            }
+            *yc += acc;
+        });
+    }
+}
+
+/// Which linear solver to use.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LinearSolverKind {
+    Cholesky,
+    Cg,
+}
+
+impl LinearSolverKind {
+    pub fn parse(name: &str) -> Result<Self, HpmError> {
+        match name {
+            "cholesky" | "direct" | "llt" => Ok(Self::Cholesky),
+            "cg" | "pcg" => Ok(Self::Cg),
+            other => Err(HpmError::InvalidInput(format!(
+                "unknown linear solver {other:?}; expected \"cholesky\" or \"cg\""
+            ))),
+        }
+    }
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Cholesky => "cholesky",
+            Self::Cg => "cg",
+        }
+    }
+}
+
+/// Sparse Cholesky with reusable symbolic analysis.
+pub struct Cholesky {
+    symbolic: SymbolicCholesky<usize>,
+    l_values: Vec<f64>,
+    factor_mem: MemBuffer,
+    solve_mem: MemBuffer,
+    par: Par,
+    factored: bool,
+}
+
+impl Cholesky {
+    /// Symbolic analysis (ordering, elimination tree, supernodes) of `a`'s pattern.
+    pub fn analyse(a: &SymmetricMatrix, par: Par) -> Result<Self, String> {
+        let sym = SymbolicSparseColMatRef::new_checked(a.n, a.n, &a.col_ptr, None, &a.row_idx);
+        let symbolic = factorize_symbolic_cholesky(
+            sym,
+            Side::Lower,
+            SymmetricOrdering::Amd,
+            CholeskySymbolicParams::default(),
+        )
+        .map_err(|e| format!("symbolic analysis failed: {e:?}"))?;
+        let factor_req = symbolic.factorize_numeric_llt_scratch::<f64>(par, Default::default());
+        let solve_req = symbolic.solve_in_place_scratch::<f64>(1, par);
+        let factor_mem =
+            MemBuffer::try_new(factor_req).map_err(|_| "out of memory for factorisation")?;
+        let solve_mem = MemBuffer::try_new(solve_req).map_err(|_| "out of memory for solves")?;
+        let l_values = vec![0.0; symbolic.len_val()];
+        Ok(Self {
+            symbolic,
+            l_values,
+            factor_mem,
+            solve_mem,
+            par,
+            factored: false,
+        })
+    }
+
+    /// Entries of the factor `L`.
+    pub fn factor_nnz(&self) -> usize {
+        self.l_values.len()
+    }
+
+    /// Numeric factorisation of `a` (same pattern as analysed).
+    pub fn factor(&mut self, a: &SymmetricMatrix) -> Result<(), String> {
+        self.factored = false;
+        self.symbolic
+            .factorize_numeric_llt(
+                &mut self.l_values,
+                a.faer_ref(),
+                Side::Lower,
+                LltRegularization::default(),
+                self.par,
+                MemStack::new(&mut self.factor_mem),
+                Default::default(),
+            )
+            .map_err(|e| format!("Cholesky factorisation failed ({e:?}): matrix not positive definite"))?;
+        self.factored = true;
+        Ok(())
+    }
+
+    /// Solves `A x = b` in place.
+    pub fn solve_in_place(&mut self, rhs: &mut [f64]) {
+        debug_assert!(self.factored);
+        let n = rhs.len();
+        let llt = LltRef::new(&self.symbolic, &self.l_values);
+        llt.solve_in_place_with_conj(
+            Conj::No,
+            MatMut::from_column_major_slice_mut(rhs, n, 1),
+            self.par,
+            MemStack::new(&mut self.solve_mem),
+        );
+    }
+}
+
+/// Jacobi-preconditioned conjugate gradients on the assembled matrix.
+#[derive(Default)]
+pub struct JacobiCg {
+    r: Vec<f64>,
+    z: Vec<f64>,
+    p: Vec<f64>,
+    ap: Vec<f64>,
+    inv_diag: Vec<f64>,
+    /// Relative residual target `|r| ≤ tol |b|`.
+    pub tolerance: f64,
+    pub max_iterations: usize,
+}
+
+/// Deterministic parallel dot product: fixed chunks, partial sums added in order.
+pub fn dot(a: &[f64], b: &[f64]) -> f64 {
+    const CHUNK: usize = 4096;
+    let partial: Vec<f64> = a
+        .par_chunks(CHUNK)
+        .zip(b.par_chunks(CHUNK))
+        .map(|(x, y)| x.iter().zip(y).map(|(u, v)| u * v).sum::<f64>())
+        .collect();
+    partial.iter().sum()
+}
+
+impl JacobiCg {
+    pub fn new(tolerance: f64, max_iterations: usize) -> Self {
+        Self {
+            tolerance,
+            max_iterations,
+            ..Default::default()
+        }
+    }
+
+    /// Solves `A x = b`, `x` holding the initial guess on entry. Returns the iterations.
+    pub fn solve(&mut self, a: &SymmetricMatrix, b: &[f64], x: &mut [f64]) -> Result<usize, String> {
+        let n = a.n;
+        for v in [&mut self.r, &mut self.z, &mut self.p, &mut self.ap, &mut self.inv_diag] {
+            v.resize(n, 0.0);
+        }
+        for (c, d) in self.inv_diag.iter_mut().enumerate() {
+            let v = a.values[a.diag[c]];
+            *d = if v > 0.0 { 1.0 / v } else { 1.0 };
+        }
+        a.mul(x, &mut self.ap);
+        self.r
+            .par_iter_mut()
+            .zip(b.par_iter().zip(self.ap.par_iter()))
+            .for_each(|(r, (b, ax))| *r = b - ax);
+        let bnorm = dot(b, b).sqrt();
+        if bnorm == 0.0 {
+            x.iter_mut().for_each(|v| *v = 0.0);
+            return Ok(0);
+        }
+        let target = self.tolerance * bnorm;
+        for ((z, r), d) in self.z.iter_mut().zip(&self.r).zip(&self.inv_diag) {
+            *z = r * d;
+        }
+        self.p.copy_from_slice(&self.z);
+        let mut rz = dot(&self.r, &self.z);
+        for it in 0..self.max_iterations {
+            if dot(&self.r, &self.r).sqrt() <= target {
+                return Ok(it);
+            }
+            a.mul(&self.p, &mut self.ap);
+            let pap = dot(&self.p, &self.ap);
+            if !(pap > 0.0) {
+                return Err(format!("CG breakdown: pᵀAp = {pap:e}"));
+            }
+            let alpha = rz / pap;
+            x.par_iter_mut()
+                .zip(self.p.par_iter())
+                .for_each(|(x, p)| *x += alpha * p);
+            self.r
+                .par_iter_mut()
+                .zip(self.ap.par_iter())
+                .for_each(|(r, ap)| *r -= alpha * ap);
+            self.z
+                .par_iter_mut()
+                .zip(self.r.par_iter().zip(self.inv_diag.par_iter()))
+                .for_each(|(z, (r, d))| *z = r * d);
+            let rz_new = dot(&self.r, &self.z);
+            let beta = rz_new / rz;
+            rz = rz_new;
+            self.p
+                .par_iter_mut()
+                .zip(self.z.par_iter())
+                .for_each(|(p, z)| *p = z + beta * *p);
+        }
+        if dot(&self.r, &self.r).sqrt() <= target {
+            return Ok(self.max_iterations);
+        }
+        Err(format!(
+            "CG did not reach relative residual {:.1e} in {} iterations",
+            self.tolerance, self.max_iterations
+        ))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// 1D Laplacian plus a diagonal shift: SPD, tridiagonal.
+    fn laplacian(n: usize) -> SymmetricMatrix {
+        let mut m = SymmetricMatrix {
+            n,
+            ..Default::default()
+        };
+        m.col_ptr.push(0);
+        for c in 0..n {
+            m.diag.push(m.row_idx.len());
+            m.row_idx.push(c);
+            m.values.push(2.1);
+            if c + 1 < n {
+                m.row_idx.push(c + 1);
+                m.values.push(-1.0);
+            }
+            m.col_ptr.push(m.row_idx.len());
+        }
+        m
+    }
+
+    #[test]
+    fn cholesky_and_cg_solve_the_same_system() {
+        let a = laplacian(200);
+        let x_true: Vec<f64> = (0..200).map(|i| (i as f64 * 0.37).sin()).collect();
+        let mut b = vec![0.0; 200];
+        a.mul(&x_true, &mut b);
+        let mut chol = Cholesky::analyse(&a, Par::Seq).unwrap();
+        chol.factor(&a).unwrap();
+        let mut x = b.clone();
+        chol.solve_in_place(&mut x);
+        let err = x.iter().zip(&x_true).map(|(u, v)| (u - v).abs()).fold(0.0, f64::max);
+        assert!(err < 1e-12, "cholesky error {err}");
+        let mut cg = JacobiCg::new(1e-12, 1000);
+        let mut y = vec![0.0; 200];
+        let it = cg.solve(&a, &b, &mut y).unwrap();
+        assert!(it > 0);
+        let err = y.iter().zip(&x_true).map(|(u, v)| (u - v).abs()).fold(0.0, f64::max);
+        assert!(err < 1e-9, "cg error {err}");
+    }
+
+    #[test]
+    fn cholesky_reports_indefinite_matrix() {
+        let mut a = laplacian(10);
+        a.values[a.diag[4]] = -5.0;
+        let mut chol = Cholesky::analyse(&a, Par::Seq).unwrap();
+        assert!(chol.factor(&a).is_err());
+    }
+}
