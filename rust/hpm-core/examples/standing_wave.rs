@@ -9,24 +9,43 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let t_end: f64 = args.get(3).map(|s| s.parse()).transpose()?.unwrap_or(1.0);
     let support: f64 = args.get(4).map(|s| s.parse()).transpose()?.unwrap_or(2.5);
     let kernel = KernelKind::parse(args.get(5).map(|s| s.as_str()).unwrap_or("wendland_c2"))?;
+    let planar = args.get(6).map(|s| s == "planar").unwrap_or(true);
+    let solver = hpm_core::LinearSolverKind::parse(args.get(7).map(|s| s.as_str()).unwrap_or("cholesky"))?;
     let scene = StandingWave {
         spacing: dx,
         wall_layers: support.ceil() as usize,
         ..Default::default()
     };
-    let (input, domain) = scene.build::<2>()?;
+    let (mut input, domain) = scene.build::<2>()?;
+    let mut walls = Vec::new();
+    if planar {
+        let keep: Vec<usize> = (0..input.kinds.len()).filter(|&i| input.kinds[i] == hpm_core::Kind::Fluid).collect();
+        input.positions = keep.iter().map(|&i| input.positions[i]).collect();
+        input.velocities = keep.iter().map(|&i| input.velocities[i]).collect();
+        input.masses = keep.iter().map(|&i| input.masses[i]).collect();
+        input.kinds = keep.iter().map(|&i| input.kinds[i]).collect();
+        walls.push((1, -1.0, -1, scene.wall_layers));
+    }
     let mut cfg = Config::<2>::new(dx, dt);
     cfg.gravity = Vector::<2>::new(0.0, -9.81);
     cfg.support = support;
     cfg.kernel = kernel;
+    cfg.linear_solver = solver;
+    if let Ok(v) = std::env::var("HPM_REFACTOR_NEWTON") { cfg.refactor_newton = v.parse()?; }
+    if let Ok(v) = std::env::var("HPM_REFACTOR_CG") { cfg.refactor_cg = v.parse()?; }
+    if let Ok(v) = std::env::var("HPM_SKIN") { cfg.skin = v.parse()?; }
     let t0 = std::time::Instant::now();
-    let mut sim = Simulation::new(input, domain, cfg)?;
+    let mut sim = Simulation::with_planar_walls(input, domain, cfg, walls)?;
     println!("particles {} fluid {} matrix {:?}", sim.n_particles(), sim.n_fluid(), sim.matrix_stats());
     let steps = (t_end / dt).round() as u64;
     let e0 = sim.history()[0].e_total;
     let wave_energy = 1000.0 * 9.81 * 0.01 * 2.0 / 4.0;
     for s in 0..steps {
         sim.step_once()?;
+        if std::env::var("HPM_TRACE").is_ok() {
+            let d = sim.history().last().unwrap();
+            println!("step {} newton {} solver {} res {:.2e} rebuilt {} fact {}", d.step, d.newton_iterations, d.solver_iterations, d.residual_max, d.rebuilt, sim.factorizations());
+        }
         if (s + 1) % (steps / 20).max(1) == 0 {
             let d = sim.history().last().unwrap();
             println!(
@@ -40,6 +59,6 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             );
         }
     }
-    println!("wall {:.2}s  timers {:?}", t0.elapsed().as_secs_f64(), sim.timers());
+    println!("wall {:.2}s factorizations {} timers {:?}", t0.elapsed().as_secs_f64(), sim.factorizations(), sim.timers());
     Ok(())
 }

@@ -15,6 +15,7 @@ use crate::domain::Domain;
 use crate::kernel::Kernel;
 use crate::neighbors::NeighborList;
 use crate::solver::SymmetricMatrix;
+
 use crate::Vector;
 use rayon::prelude::*;
 
@@ -35,6 +36,84 @@ pub struct Geometry<const D: usize> {
     pub g_self: Vec<Vector<D>>,
 }
 
+/// A planar wall: `layers` lattice layers of wall particles of mass `mass` at spacing
+/// `spacing`, smeared uniformly along the axes parallel to the wall. Its density field
+/// depends only on the normal coordinate, so the tangential momentum is an exact symmetry
+/// of the discrete Lagrangian (fixed wall particles on a lattice break it at the lattice
+/// scale).
+#[derive(Clone, Debug)]
+pub struct PlanarWall {
+    pub axis: usize,
+    pub position: f64,
+    /// −1: the wall lies at coordinates below `position`; +1: above.
+    pub side: f64,
+    pub layers: usize,
+    pub spacing: f64,
+    pub mass: f64,
+}
+
+/// 16-point Gauss–Legendre nodes and weights on [0, 1].
+const GL_NODES: [(f64, f64); 8] = [
+    (0.0950125098376374, 0.1894506104550685),
+    (0.2816035507792589, 0.1826034150449236),
+    (0.4580167776572274, 0.1691565193950025),
+    (0.6178762444026438, 0.1495959888165767),
+    (0.7554044083550030, 0.1246289712555339),
+    (0.8656312023878318, 0.0951585116824928),
+    (0.9445750230732326, 0.0622535239386479),
+    (0.9894009349916499, 0.0271524594117541),
+];
+
+impl PlanarWall {
+    /// `(ρ_w, dρ_w/dx_axis)` at normal coordinate `y`: the kernel integrated over each
+    /// layer plane, `F(η) = ∫ f(√(|s|² + η²)) ds`, by a fixed Gauss–Legendre rule that is
+    /// differentiated exactly (so forces stay exact gradients of the discrete energy).
+    pub fn density<const D: usize>(&self, kernel: &Kernel<D>, y: f64) -> (f64, f64) {
+        let r_sup = kernel.radius();
+        let areal = self.mass / self.spacing.powi(D as i32 - 1);
+        let mut rho = 0.0;
+        let mut drho = 0.0;
+        for l in 0..self.layers {
+            let yl = self.position + self.side * (l as f64 + 0.5) * self.spacing;
+            let eta = y - yl;
+            let ell2 = r_sup * r_sup - eta * eta;
+            if ell2 <= 0.0 {
+                continue;
+            }
+            let ell = ell2.sqrt();
+            // Nodes of [0,1] mapped symmetrically: x = (1 ± t)/2 over the 16-point rule.
+            let (mut s0, mut s1, mut t0, mut t1) = (0.0, 0.0, 0.0, 0.0);
+            for &(t, w) in &GL_NODES {
+                for x in [0.5 * (1.0 - t), 0.5 * (1.0 + t)] {
+                    let w = 0.5 * w;
+                    let s = ell * x;
+                    let r = (s * s + eta * eta).sqrt();
+                    let (f, df) = kernel.value_and_derivative(r);
+                    let dr = if r > 0.0 { eta * (1.0 - x * x) / r } else { 0.0 };
+                    if D == 2 {
+                        s0 += w * f;
+                        t0 += w * df * dr;
+                    } else {
+                        s1 += w * x * f;
+                        t1 += w * x * df * dr;
+                    }
+                }
+            }
+            if D == 2 {
+                // F = 2ℓ Σ w f,  F' = 2(ℓ' Σ w f + ℓ Σ w f' dr/dη), ℓ' = −η/ℓ.
+                rho += areal * 2.0 * ell * s0;
+                drho += areal * 2.0 * (-eta / ell * s0 + ell * t0);
+            } else {
+                // F = 2π ℓ² Σ w x f,  F' = 2π(−2η Σ w x f + ℓ² Σ w x f' dr/dη).
+                let tau = 2.0 * std::f64::consts::PI;
+                rho += areal * tau * ell2 * s1;
+                drho += areal * tau * (-2.0 * eta * s1 + ell2 * t1);
+            }
+        }
+        (rho, drho)
+    }
+}
+
 /// The static description of the fluid: masses, volumes, reference densities.
 #[derive(Clone, Debug)]
 pub struct FluidModel<const D: usize> {
@@ -48,6 +127,7 @@ pub struct FluidModel<const D: usize> {
     pub volume: Vec<f64>,
     /// `ρ0_i` (fluid particles).
     pub rho0: Vec<f64>,
+    pub planar_walls: Vec<PlanarWall>,
 }
 
 impl<const D: usize> FluidModel<D> {
@@ -61,6 +141,9 @@ impl<const D: usize> FluidModel<D> {
                 let j = j as usize;
                 let r = self.domain.min_image(q[j] - qi).norm();
                 acc += self.mass[j] * k.value(r);
+            }
+            for w in &self.planar_walls {
+                acc += w.density(k, qi[w.axis]).0;
             }
             *rho_i = acc;
         });
@@ -119,6 +202,12 @@ impl<const D: usize> FluidModel<D> {
                     acc += mj * w[s];
                     grad += e[s] * (mj * dw[s]);
                 }
+                for wall in &self.planar_walls {
+                    let (rw, drw) = wall.density(k, q[i][wall.axis]);
+                    acc += rw;
+                    // ∂ρ_i/∂q_i = −Σ m_j f' e_ij + ρ_w' ê, and g_self = −c · grad below.
+                    grad[wall.axis] -= drw;
+                }
                 *rho = acc;
                 *c = self.volume[i] * self.rho0[i] / (acc * acc);
                 *gs = -grad * *c;
@@ -159,36 +248,40 @@ impl<const D: usize> FluidModel<D> {
     ) {
         let nm = self.n_mobile;
         out.par_iter_mut().enumerate().for_each(|(i, o)| {
-            let vi = velocity[i];
+            // (G v)_i = ∂g_i/∂q_i · v_i + Σ_{k≠i} c_i m_k f'(r_ik) e_ik · v_k.
             let mut acc = 0.0;
             for s in nl.range(i) {
                 let j = nl.index[s] as usize;
-                if j == i {
-                    continue;
+                if j != i && j < nm {
+                    acc += self.mass[j] * geom.dw[s] * geom.e[s].dot(&velocity[j]);
                 }
-                let vj = if j < nm { velocity[j] } else { Vector::<D>::zeros() };
-                acc += self.mass[j] * geom.dw[s] * geom.e[s].dot(&(vj - vi));
             }
-            *o = geom.c[i] * acc;
+            *o = geom.g_self[i].dot(&velocity[i]) + geom.c[i] * acc;
         });
     }
 }
 
 /// The sparsity pattern of `G M⁻¹ Gᵀ` (lower triangle by columns), built from the
 /// neighbour lists: entry `(j, i)`, `j ≥ i`, exists when `i` and `j` share a fluid neighbour.
-pub fn newton_pattern(nl: &NeighborList, n_mobile: usize) -> SymmetricMatrix {
+/// Only pairs inside the kernel support at the configuration of `geom` count (skin pairs
+/// of the neighbour lists are left out).
+pub fn newton_pattern<const D: usize>(
+    nl: &NeighborList,
+    geom: &Geometry<D>,
+    n_mobile: usize,
+) -> SymmetricMatrix {
     let cols: Vec<Vec<usize>> = (0..n_mobile)
         .into_par_iter()
         .map(|i| {
             let mut rows = Vec::with_capacity(64);
-            for &k in nl.of(i) {
-                let k = k as usize;
-                if k >= n_mobile {
+            for si in nl.range(i) {
+                let k = nl.index[si] as usize;
+                if k >= n_mobile || (k != i && geom.w[si] == 0.0) {
                     continue;
                 }
-                for &j in nl.of(k) {
-                    let j = j as usize;
-                    if j >= i && j < n_mobile {
+                for sk in nl.range(k) {
+                    let j = nl.index[sk] as usize;
+                    if j >= i && j < n_mobile && (j == k || geom.w[sk] > 0.0) {
                         rows.push(j);
                     }
                 }
@@ -266,5 +359,31 @@ pub fn assemble_newton_matrix<const D: usize>(
             }
         }
         *v = acc;
+    });
+}
+
+/// `diag(A)_i = Σ_k |∂g_i/∂q_k|²/m_k` (inactive constraints: 1), for Jacobi preconditioning.
+pub fn newton_diagonal<const D: usize>(
+    model: &FluidModel<D>,
+    nl: &NeighborList,
+    geom: &Geometry<D>,
+    active: &[bool],
+    out: &mut [f64],
+) {
+    let nm = model.n_mobile;
+    out.par_iter_mut().enumerate().for_each(|(i, o)| {
+        if !active[i] {
+            *o = 1.0;
+            return;
+        }
+        let mut acc = geom.g_self[i].norm_squared() / model.mass[i];
+        for s in nl.range(i) {
+            let k = nl.index[s] as usize;
+            if k != i && k < nm {
+                let g = geom.c[i] * model.mass[k] * geom.dw[s];
+                acc += g * g / model.mass[k];
+            }
+        }
+        *o = acc;
     });
 }

@@ -15,10 +15,12 @@
 use crate::diagnostics::{timed, PhaseTimers, StepDiagnostics};
 use crate::domain::Domain;
 use crate::error::{invalid, HpmError, Result};
-use crate::fluid::{assemble_newton_matrix, newton_pattern, FluidModel, Geometry};
+use crate::fluid::{
+    assemble_newton_matrix, newton_diagonal, newton_pattern, FluidModel, Geometry, PlanarWall,
+};
 use crate::kernel::{Kernel, KernelKind};
 use crate::neighbors::NeighborList;
-use crate::solver::{Cholesky, JacobiCg, LinearSolverKind, SymmetricMatrix};
+use crate::solver::{Cholesky, LinearSolverKind, Pcg, SymmetricMatrix};
 use crate::Vector;
 use faer::Par;
 use rayon::prelude::*;
@@ -73,9 +75,17 @@ pub struct Config<const D: usize> {
     pub linear_solver: LinearSolverKind,
     /// Verlet skin as a fraction of the support radius.
     pub skin: f64,
-    /// CG relative tolerance and iteration cap.
-    pub cg_tolerance: f64,
+    /// Relative tolerance of the momentum-projection solve (PCG).
+    pub projection_tolerance: f64,
+    /// Relative tolerance of each Newton linear solve when no factor is kept (`cg`).
+    pub newton_cg_tolerance: f64,
     pub cg_max_iterations: usize,
+    /// Lagged Cholesky: refactorise when a step needed more Newton iterations than this…
+    pub refactor_newton: u32,
+    /// …or more projection PCG iterations than this…
+    pub refactor_cg: u32,
+    /// …or the factor is this many steps old.
+    pub refactor_max_age: u64,
     /// Worker threads (0: all cores).
     pub threads: usize,
 }
@@ -95,8 +105,12 @@ impl<const D: usize> Config<D> {
             rest_density: None,
             linear_solver: LinearSolverKind::Cholesky,
             skin: 0.3,
-            cg_tolerance: 1e-12,
+            projection_tolerance: 1e-12,
+            newton_cg_tolerance: 1e-3,
             cg_max_iterations: 5000,
+            refactor_newton: 6,
+            refactor_cg: 12,
+            refactor_max_age: 200,
             threads: 0,
         }
     }
@@ -129,8 +143,16 @@ impl<const D: usize> Config<D> {
         if !(self.skin.is_finite() && (0.0..=2.0).contains(&self.skin)) {
             return invalid(format!("skin must lie in [0, 2] support radii, got {}", self.skin));
         }
-        if !(self.cg_tolerance.is_finite() && self.cg_tolerance > 0.0 && self.cg_tolerance < 1.0) {
-            return invalid(format!("cg_tolerance must lie in (0, 1), got {}", self.cg_tolerance));
+        for (name, v) in [
+            ("projection_tolerance", self.projection_tolerance),
+            ("newton_cg_tolerance", self.newton_cg_tolerance),
+        ] {
+            if !(v.is_finite() && v > 0.0 && v < 1.0) {
+                return invalid(format!("{name} must lie in (0, 1), got {v}"));
+            }
+        }
+        if self.cg_max_iterations == 0 {
+            return invalid("cg_max_iterations must be positive");
         }
         if let Some(r) = self.rest_density {
             if !(r.is_finite() && r > 0.0) {
@@ -159,23 +181,38 @@ pub struct ParticleInput<const D: usize> {
     pub volumes: Option<Vec<f64>>,
 }
 
-enum Factor {
-    None,
-    Cholesky(Box<Cholesky>),
+/// The preconditioner of the constraint solves.
+enum Precond {
+    /// Cholesky factor of `A(q_ref)` at an earlier configuration, refreshed when the
+    /// iteration counts say it has gone stale (its symbolic analysis is redone with it,
+    /// since the pattern is that of the pairs inside the support at `q_ref`).
+    Cholesky {
+        chol: Box<Cholesky>,
+        matrix: SymmetricMatrix,
+        age: u64,
+    },
+    /// `diag(A(q))`, recomputed for every solve.
+    Jacobi { inv_diag: Vec<f64> },
+    /// Nothing built yet.
+    Empty,
 }
 
-/// Scratch for one step; reused, never reallocated while the pattern holds.
+/// Scratch for one step; reused, never reallocated while sizes hold.
 #[derive(Default)]
 struct Scratch<const D: usize> {
     q_star: Vec<Vector<D>>,
     q_new: Vec<Vector<D>>,
     p_half: Vec<Vector<D>>,
+    p_new: Vec<Vector<D>>,
     force: Vec<Vector<D>>,
     rho: Vec<f64>,
     rhs: Vec<f64>,
     delta: Vec<f64>,
     lambda: Vec<f64>,
+    mu: Vec<f64>,
     velocity: Vec<Vector<D>>,
+    op_vec: Vec<Vector<D>>,
+    op_x: Vec<f64>,
 }
 
 /// The simulation: state, model, neighbour lists, linear solver and diagnostics.
@@ -193,6 +230,7 @@ pub struct Simulation<const D: usize> {
     /// `λ^{n}`: the pressure from the last momentum projection.
     pressure: Vec<f64>,
     active: Vec<bool>,
+    all_active: bool,
     step: u64,
     time: f64,
     nl: NeighborList,
@@ -200,17 +238,15 @@ pub struct Simulation<const D: usize> {
     q_at_build: Vec<Vector<D>>,
     geom: Geometry<D>,
     geom_new: Geometry<D>,
-    matrix: SymmetricMatrix,
-    entry_col: Vec<u32>,
-    factor: Factor,
-    /// Whether `factor`/`matrix` hold `A(qⁿ)` with the current active set.
-    factor_valid: bool,
-    cg: JacobiCg,
+    precond: Precond,
+    refactor_due: bool,
+    pcg: Pcg,
     scratch: Scratch<D>,
     pool: Arc<rayon::ThreadPool>,
     history: Vec<StepDiagnostics>,
     timers: PhaseTimers,
     rebuilds: u64,
+    factorizations: u64,
 }
 
 fn check_finite<const D: usize>(v: &[Vector<D>], what: &str, order: &[usize]) -> Result<()> {
@@ -222,9 +258,58 @@ fn check_finite<const D: usize>(v: &[Vector<D>], what: &str, order: &[usize]) ->
     Ok(())
 }
 
+/// `out = A x` with `A = P G M⁻¹ Gᵀ P + (I − P)`, `P` the active-constraint mask.
+#[allow(clippy::too_many_arguments)]
+fn apply_constraint_matrix<const D: usize>(
+    model: &FluidModel<D>,
+    nl: &NeighborList,
+    geom: &Geometry<D>,
+    active: &[bool],
+    all_active: bool,
+    x: &[f64],
+    out: &mut [f64],
+    tmp: &mut Vec<Vector<D>>,
+    xm: &mut Vec<f64>,
+) {
+    let nm = model.n_mobile;
+    tmp.resize(nm, Vector::<D>::zeros());
+    let xs: &[f64] = if all_active {
+        x
+    } else {
+        xm.resize(nm, 0.0);
+        for i in 0..nm {
+            xm[i] = if active[i] { x[i] } else { 0.0 };
+        }
+        xm
+    };
+    model.gradient_transpose(nl, geom, xs, tmp);
+    tmp.par_iter_mut()
+        .zip(model.mass.par_iter())
+        .for_each(|(t, m)| *t /= *m);
+    model.gradient_times(nl, geom, tmp, out);
+    if !all_active {
+        for i in 0..nm {
+            if !active[i] {
+                out[i] = x[i];
+            }
+        }
+    }
+}
+
 impl<const D: usize> Simulation<D> {
     /// Builds a simulation, validating every input.
     pub fn new(input: ParticleInput<D>, domain: Domain<D>, config: Config<D>) -> Result<Self> {
+        Self::with_planar_walls(input, domain, config, Vec::new())
+    }
+
+    /// As [`Simulation::new`], with planar walls `(axis, position, side, layers)`; their
+    /// particles weigh the mean fluid mass and sit at the configured spacing.
+    pub fn with_planar_walls(
+        input: ParticleInput<D>,
+        domain: Domain<D>,
+        config: Config<D>,
+        walls: Vec<(usize, f64, i32, usize)>,
+    ) -> Result<Self> {
         config.validate()?;
         let n = input.positions.len();
         if input.velocities.len() != n || input.masses.len() != n || input.kinds.len() != n {
@@ -255,7 +340,10 @@ impl<const D: usize> Simulation<D> {
         check_finite(&vel, "velocities", &order)?;
         for (i, &m) in mass.iter().enumerate() {
             if !(m.is_finite() && m > 0.0) {
-                return invalid(format!("mass of particle {} must be positive and finite, got {m}", order[i]));
+                return invalid(format!(
+                    "mass of particle {} must be positive and finite, got {m}",
+                    order[i]
+                ));
             }
         }
         let default_volume = config.spacing.powi(D as i32);
@@ -265,7 +353,10 @@ impl<const D: usize> Simulation<D> {
         };
         for (i, &v) in volume.iter().enumerate() {
             if !(v.is_finite() && v > 0.0) {
-                return invalid(format!("volume of particle {} must be positive and finite, got {v}", order[i]));
+                return invalid(format!(
+                    "volume of particle {} must be positive and finite, got {v}",
+                    order[i]
+                ));
             }
         }
         for (i, x) in q.iter().enumerate() {
@@ -287,6 +378,39 @@ impl<const D: usize> Simulation<D> {
                 ));
             }
         }
+        let mean_mass = mass[..n_mobile].iter().sum::<f64>() / n_mobile as f64;
+        let mut planar_walls = Vec::new();
+        for (axis, position, side, layers) in walls {
+            if axis >= D {
+                return invalid(format!("planar wall axis {axis} out of range for {D} dimensions"));
+            }
+            if domain.periodic[axis] {
+                return invalid(format!("planar wall normal to periodic axis {axis}"));
+            }
+            if !position.is_finite() || (side != 1 && side != -1) || layers == 0 || layers > 64 {
+                return invalid(format!(
+                    "planar wall needs a finite position, side ±1 and 1..=64 layers, got \
+                     ({axis}, {position}, {side}, {layers})"
+                ));
+            }
+            for (i, x) in q[..n_mobile].iter().enumerate() {
+                if (x[axis] - position) * side as f64 > 0.0 {
+                    return invalid(format!(
+                        "fluid particle {} at {:?} lies inside the planar wall at x[{axis}] = {position}",
+                        order[i],
+                        x.as_slice()
+                    ));
+                }
+            }
+            planar_walls.push(PlanarWall {
+                axis,
+                position,
+                side: side as f64,
+                layers,
+                spacing: config.spacing,
+                mass: mean_mass,
+            });
+        }
         for x in q.iter_mut() {
             *x = domain.wrap(*x);
         }
@@ -296,6 +420,9 @@ impl<const D: usize> Simulation<D> {
         } else {
             config.threads
         };
+        if threads > 1024 {
+            return invalid(format!("{threads} threads requested"));
+        }
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
             .build()
@@ -308,8 +435,8 @@ impl<const D: usize> Simulation<D> {
             n_mobile,
             volume,
             rho0: vec![0.0; n_mobile],
+            planar_walls,
         };
-        let cg = JacobiCg::new(config.cg_tolerance, config.cg_max_iterations);
         let mut sim = Self {
             config,
             model,
@@ -319,6 +446,7 @@ impl<const D: usize> Simulation<D> {
             lambda_half: vec![0.0; n_mobile],
             pressure: vec![0.0; n_mobile],
             active: vec![true; n_mobile],
+            all_active: true,
             step: 0,
             time: 0.0,
             nl: NeighborList::default(),
@@ -326,16 +454,15 @@ impl<const D: usize> Simulation<D> {
             q_at_build: Vec::new(),
             geom: Geometry::default(),
             geom_new: Geometry::default(),
-            matrix: SymmetricMatrix::default(),
-            entry_col: Vec::new(),
-            factor: Factor::None,
-            factor_valid: false,
-            cg,
+            precond: Precond::Empty,
+            refactor_due: true,
+            pcg: Pcg::default(),
             scratch: Scratch::default(),
             pool: Arc::new(pool),
             history: Vec::new(),
             timers: PhaseTimers::default(),
             rebuilds: 0,
+            factorizations: 0,
         };
         let pool = sim.pool.clone();
         pool.install(|| sim.initialise())?;
@@ -360,13 +487,12 @@ impl<const D: usize> Simulation<D> {
                 }
             }
         }
-        // Reference densities: the initial configuration defines ρ0_i (both modes start
-        // from the initial density field).
         let nm = self.model.n_mobile;
         self.model.rho0 = vec![1.0; nm];
         let mut rho = vec![0.0; nm];
         self.model.density(&self.q, &self.nl, &mut rho);
         match self.config.free_surface {
+            // Each particle keeps its own initial density.
             FreeSurface::Reference => self.model.rho0.copy_from_slice(&rho),
             FreeSurface::Unilateral => {
                 let rest = self
@@ -385,52 +511,53 @@ impl<const D: usize> Simulation<D> {
                 for (a, &r) in self.active.iter_mut().zip(&rho) {
                     *a = r >= rest * (1.0 - self.config.tolerance);
                 }
+                self.all_active = self.active.iter().all(|&a| a);
             }
         }
         let mut geom = std::mem::take(&mut self.geom);
         self.model.geometry(&self.q, &self.nl, &self.slot_owner, &mut geom);
         self.geom = geom;
-        self.analyse_pattern()?;
-        self.assemble_and_factor(false)?;
-        // Put the initial momenta on the tangent space (RATTLE's phase space T*M), and take
-        // the hydrostatic-like multiplier as the initial pressure and Newton warm start.
-        let gravity = self.config.gravity;
+        self.ensure_preconditioner(false)?;
+        // Put the initial momenta on the tangent space (RATTLE's phase space T*M) …
         let dt = self.config.dt;
-        let mut v: Vec<Vector<D>> = (0..nm).map(|i| self.p[i] / self.model.mass[i]).collect();
+        let gravity = self.config.gravity;
+        let v: Vec<Vector<D>> = (0..nm).map(|i| self.p[i] / self.model.mass[i]).collect();
         let mut b = vec![0.0; nm];
         self.model.gradient_times(&self.nl, &self.geom, &v, &mut b);
         self.mask(&mut b);
         if b.iter().any(|x| *x != 0.0) {
             let mut mu = vec![0.0; nm];
-            self.solve(&b, &mut mu).map_err(|reason| HpmError::LinearSolver { step: 0, reason })?;
+            self.projection_solve(false, &b, &mut mu)?;
             let mut f = vec![Vector::<D>::zeros(); nm];
             self.model.gradient_transpose(&self.nl, &self.geom, &mu, &mut f);
             for i in 0..nm {
                 self.p[i] -= f[i];
             }
         }
-        for (i, vi) in v.iter_mut().enumerate() {
-            *vi = gravity * (0.5 * dt);
-            let _ = i;
-        }
-        self.model.gradient_times(&self.nl, &self.geom, &v, &mut b);
+        // … and take the multiplier that keeps a half kick of gravity tangent as the
+        // initial pressure and Newton warm start (hydrostatic for a fluid at rest).
+        let g: Vec<Vector<D>> = vec![gravity * (0.5 * dt); nm];
+        self.model.gradient_times(&self.nl, &self.geom, &g, &mut b);
         for x in b.iter_mut() {
             *x *= 2.0 / dt;
         }
         self.mask(&mut b);
         let mut mu = vec![0.0; nm];
-        self.solve(&b, &mut mu).map_err(|reason| HpmError::LinearSolver { step: 0, reason })?;
+        self.projection_solve(false, &b, &mut mu)?;
         self.pressure.copy_from_slice(&mu);
         self.lambda_half.copy_from_slice(&mu);
-        let d = self.measure(&rho_residual(&self.model, &self.geom.rho, &self.active), 0, 0, 1, false);
+        let residual = rho_residual(&self.model, &self.geom.rho, &self.active);
+        let d = self.measure(&residual, 0, 0, 1, false);
         self.history.push(d);
         Ok(())
     }
 
     fn mask(&self, b: &mut [f64]) {
-        for (x, &a) in b.iter_mut().zip(&self.active) {
-            if !a {
-                *x = 0.0;
+        if !self.all_active {
+            for (x, &a) in b.iter_mut().zip(&self.active) {
+                if !a {
+                    *x = 0.0;
+                }
             }
         }
     }
@@ -444,74 +571,144 @@ impl<const D: usize> Simulation<D> {
             let len = self.nl.range(i).len();
             self.slot_owner.extend(std::iter::repeat_n(i as u32, len));
         }
-        self.q_at_build = self.q[..self.model.n_mobile].to_vec();
+        self.q_at_build.clear();
+        self.q_at_build.extend_from_slice(&self.q[..self.model.n_mobile]);
         self.timers.neighbor_search += t0.elapsed().as_secs_f64();
         self.rebuilds += 1;
         Ok(())
     }
 
-    fn analyse_pattern(&mut self) -> Result<()> {
-        let t0 = Instant::now();
-        self.matrix = newton_pattern(&self.nl, self.model.n_mobile);
-        self.entry_col.clear();
-        for c in 0..self.matrix.n {
-            let len = self.matrix.col_ptr[c + 1] - self.matrix.col_ptr[c];
-            self.entry_col.extend(std::iter::repeat_n(c as u32, len));
+    /// (Re)builds the Cholesky preconditioner at the configuration of `geom` (or
+    /// `geom_new`) when due; the Jacobi one is refreshed for every solve anyway.
+    fn ensure_preconditioner(&mut self, use_new: bool) -> Result<()> {
+        match self.config.linear_solver {
+            LinearSolverKind::Cg => {
+                if !matches!(self.precond, Precond::Jacobi { .. }) {
+                    self.precond = Precond::Jacobi { inv_diag: Vec::new() };
+                }
+                self.refactor_due = false;
+                Ok(())
+            }
+            LinearSolverKind::Cholesky => {
+                if !self.refactor_due {
+                    return Ok(());
+                }
+                let geom = if use_new { &self.geom_new } else { &self.geom };
+                let t0 = Instant::now();
+                let mut matrix = newton_pattern(&self.nl, geom, self.model.n_mobile);
+                let mut entry_col = Vec::with_capacity(matrix.nnz());
+                for c in 0..matrix.n {
+                    let len = matrix.col_ptr[c + 1] - matrix.col_ptr[c];
+                    entry_col.extend(std::iter::repeat_n(c as u32, len));
+                }
+                let mut chol = Cholesky::analyse(&matrix, Par::Seq)
+                    .map_err(|reason| HpmError::LinearSolver { step: self.step + 1, reason })?;
+                self.timers.symbolic_analysis += t0.elapsed().as_secs_f64();
+                timed(&mut self.timers.assembly, || {
+                    assemble_newton_matrix(
+                        &self.model,
+                        &self.nl,
+                        geom,
+                        &self.active,
+                        &entry_col,
+                        &mut matrix,
+                    )
+                });
+                let t0 = Instant::now();
+                let res = chol.factor(&matrix);
+                self.timers.factorization += t0.elapsed().as_secs_f64();
+                res.map_err(|reason| HpmError::LinearSolver { step: self.step + 1, reason })?;
+                self.factorizations += 1;
+                self.precond = Precond::Cholesky {
+                    chol: Box::new(chol),
+                    matrix,
+                    age: 0,
+                };
+                self.refactor_due = false;
+                Ok(())
+            }
         }
-        self.factor = match self.config.linear_solver {
-            LinearSolverKind::Cholesky => Factor::Cholesky(Box::new(
-                Cholesky::analyse(&self.matrix, Par::Seq)
-                    .map_err(|reason| HpmError::LinearSolver { step: self.step, reason })?,
-            )),
-            LinearSolverKind::Cg => Factor::None,
-        };
-        self.factor_valid = false;
-        self.timers.symbolic_analysis += t0.elapsed().as_secs_f64();
-        Ok(())
     }
 
-    /// Assembles `A` from `geom` (or `geom_new`) and factorises it.
-    fn assemble_and_factor(&mut self, use_new: bool) -> Result<()> {
+    /// Solves `A(q) x = b` by PCG (`x` holds the initial guess), `q` the configuration of
+    /// `geom` or `geom_new`. Returns the iterations.
+    fn pcg_solve(&mut self, use_new: bool, b: &[f64], x: &mut [f64], tol: f64) -> Result<u32> {
+        let t0 = Instant::now();
         let geom = if use_new { &self.geom_new } else { &self.geom };
-        timed(&mut self.timers.assembly, || {
-            assemble_newton_matrix(
-                &self.model,
-                &self.nl,
-                geom,
-                &self.active,
-                &self.entry_col,
-                &mut self.matrix,
-            )
-        });
-        if let Factor::Cholesky(ch) = &mut self.factor {
-            let t0 = Instant::now();
-            let res = ch.factor(&self.matrix);
-            self.timers.factorization += t0.elapsed().as_secs_f64();
-            if let Err(reason) = res {
-                self.factor_valid = false;
-                return Err(HpmError::LinearSolver { step: self.step + 1, reason });
+        let nm = self.model.n_mobile;
+        if let Precond::Jacobi { inv_diag } = &mut self.precond {
+            inv_diag.resize(nm, 0.0);
+            newton_diagonal(&self.model, &self.nl, geom, &self.active, inv_diag);
+            for d in inv_diag.iter_mut() {
+                *d = if *d > 0.0 { 1.0 / *d } else { 1.0 };
             }
         }
-        self.factor_valid = true;
-        Ok(())
+        let model = &self.model;
+        let nl = &self.nl;
+        let active = &self.active;
+        let all_active = self.all_active;
+        let s = &mut self.scratch;
+        let (op_vec, op_x) = (&mut s.op_vec, &mut s.op_x);
+        let precond = &mut self.precond;
+        let result = self.pcg.solve(
+            |v, out| {
+                apply_constraint_matrix(model, nl, geom, active, all_active, v, out, op_vec, op_x)
+            },
+            |r, z| match precond {
+                Precond::Cholesky { chol, .. } => {
+                    z.copy_from_slice(r);
+                    chol.solve_in_place(z);
+                    if !all_active {
+                        for i in 0..z.len() {
+                            if !active[i] {
+                                z[i] = r[i];
+                            }
+                        }
+                    }
+                }
+                Precond::Jacobi { inv_diag } => {
+                    z.iter_mut()
+                        .zip(r)
+                        .zip(inv_diag.iter())
+                        .for_each(|((z, r), d)| *z = r * d);
+                }
+                Precond::Empty => z.copy_from_slice(r),
+            },
+            b,
+            x,
+            tol,
+            self.config.cg_max_iterations,
+        );
+        self.timers.solves += t0.elapsed().as_secs_f64();
+        result
+            .map(|it| it as u32)
+            .map_err(|reason| HpmError::LinearSolver { step: self.step + 1, reason })
     }
 
-    /// Solves `A x = b` with the current matrix. Returns solver iterations.
-    fn solve(&mut self, b: &[f64], x: &mut [f64]) -> std::result::Result<u32, String> {
-        let t0 = Instant::now();
-        let it = match &mut self.factor {
-            Factor::Cholesky(ch) => {
-                x.copy_from_slice(b);
-                ch.solve_in_place(x);
-                1
-            }
-            Factor::None => {
-                x.iter_mut().for_each(|v| *v = 0.0);
-                self.cg.solve(&self.matrix, b, x)? as u32
-            }
+    fn projection_solve(&mut self, use_new: bool, b: &[f64], x: &mut [f64]) -> Result<u32> {
+        let tol = self.config.projection_tolerance;
+        self.pcg_solve(use_new, b, x, tol)
+    }
+
+    /// One Newton update direction `δ ≈ A(qⁿ)⁻¹ g`.
+    fn newton_direction(&mut self) -> Result<u32> {
+        let rhs = std::mem::take(&mut self.scratch.rhs);
+        let mut delta = std::mem::take(&mut self.scratch.delta);
+        let out = if let Precond::Cholesky { chol, .. } = &mut self.precond {
+            let t0 = Instant::now();
+            delta.copy_from_slice(&rhs);
+            chol.solve_in_place(&mut delta);
+            self.timers.solves += t0.elapsed().as_secs_f64();
+            Ok(1)
+        } else {
+            delta.iter_mut().for_each(|d| *d = 0.0);
+            let tol = self.config.newton_cg_tolerance;
+            self.pcg_solve(false, &rhs, &mut delta, tol)
         };
-        self.timers.solves += t0.elapsed().as_secs_f64();
-        Ok(it)
+        self.mask(&mut delta);
+        self.scratch.rhs = rhs;
+        self.scratch.delta = delta;
+        out
     }
 
     /// Advances `n` steps; stops at the first error with the state of the last good step.
@@ -526,7 +723,17 @@ impl<const D: usize> Simulation<D> {
     pub fn step_once(&mut self) -> Result<()> {
         let pool = self.pool.clone();
         let t0 = Instant::now();
-        let out = pool.install(|| self.step_inner());
+        let saved_active = self.active.clone();
+        let out = pool.install(|| self.step_inner(0));
+        if out.is_err() {
+            // Last good state: positions, momenta and multipliers were not touched; the
+            // active set and the preconditioner may have been.
+            if self.active != saved_active {
+                self.active = saved_active;
+                self.all_active = self.active.iter().all(|&a| a);
+                self.refactor_due = true;
+            }
+        }
         self.timers.total += t0.elapsed().as_secs_f64();
         out
     }
@@ -540,26 +747,29 @@ impl<const D: usize> Simulation<D> {
             .reduce(|| 0.0, f64::max)
     }
 
-    fn step_inner(&mut self) -> Result<()> {
+    fn resize_scratch(&mut self) {
+        let nm = self.model.n_mobile;
+        let n = self.q.len();
+        let s = &mut self.scratch;
+        s.q_star.resize(nm, Vector::<D>::zeros());
+        s.q_new.resize(n, Vector::<D>::zeros());
+        s.p_half.resize(nm, Vector::<D>::zeros());
+        s.p_new.resize(nm, Vector::<D>::zeros());
+        s.force.resize(nm, Vector::<D>::zeros());
+        s.velocity.resize(nm, Vector::<D>::zeros());
+        for v in [&mut s.rho, &mut s.rhs, &mut s.delta, &mut s.lambda, &mut s.mu] {
+            v.resize(nm, 0.0);
+        }
+    }
+
+    fn step_inner(&mut self, attempt: u32) -> Result<()> {
         let nm = self.model.n_mobile;
         let dt = self.config.dt;
         let half_skin = 0.5 * self.config.skin * self.model.kernel.radius();
         let gravity = self.config.gravity;
-        let mut rebuilt = false;
-        {
-            let s = &mut self.scratch;
-            s.q_star.resize(nm, Vector::<D>::zeros());
-            s.q_new.resize(self.q.len(), Vector::<D>::zeros());
-            s.p_half.resize(nm, Vector::<D>::zeros());
-            s.force.resize(nm, Vector::<D>::zeros());
-            s.rho.resize(nm, 0.0);
-            s.rhs.resize(nm, 0.0);
-            s.delta.resize(nm, 0.0);
-            s.lambda.resize(nm, 0.0);
-            s.velocity.resize(nm, Vector::<D>::zeros());
-        }
-        // 1. Free flight under gravity: q* = qⁿ + Δt M⁻¹ (pⁿ + Δt/2 F).
         let kick = |p: &Vector<D>, m: f64| p + gravity * (0.5 * dt * m);
+        self.resize_scratch();
+        // 1. Free flight under gravity: q* = qⁿ + Δt M⁻¹ (pⁿ + Δt/2 F).
         let mass = &self.model.mass;
         timed(&mut self.timers.kicks, || {
             self.scratch
@@ -571,48 +781,52 @@ impl<const D: usize> Simulation<D> {
         // The lists must hold every pair that can come within the support during the step.
         let predicted = self.max_displacement(&self.scratch.q_star);
         if !predicted.is_finite() {
-            return Err(HpmError::NonFinite { step: self.step + 1, what: "predicted positions".into() });
+            return Err(HpmError::NonFinite {
+                step: self.step + 1,
+                what: "predicted positions".into(),
+            });
         }
-        if predicted > 0.8 * half_skin || !self.factor_valid {
-            if predicted > 0.8 * half_skin {
-                self.rebuild_neighbors()?;
-                let mut geom = std::mem::take(&mut self.geom);
-                timed(&mut self.timers.geometry, || {
-                    self.model.geometry(&self.q, &self.nl, &self.slot_owner, &mut geom)
-                });
-                self.geom = geom;
-                self.analyse_pattern()?;
-                rebuilt = true;
-            }
-            self.assemble_and_factor(false)?;
+        let mut rebuilt = false;
+        if predicted > 0.8 * half_skin || attempt > 0 {
+            self.rebuild_neighbors()?;
+            let mut geom = std::mem::take(&mut self.geom);
+            timed(&mut self.timers.geometry, || {
+                self.model.geometry(&self.q, &self.nl, &self.slot_owner, &mut geom)
+            });
+            self.geom = geom;
+            rebuilt = true;
         }
-        // 2. Newton–Raphson (quasi-Newton with A(qⁿ)) for λ^{n+1/2}, with an active set in
-        // the unilateral mode.
+        self.ensure_preconditioner(false)?;
+        // 2. Newton–Raphson for λ^{n+1/2} (with an active set in the unilateral mode).
         let mut lambda = std::mem::take(&mut self.scratch.lambda);
         lambda.copy_from_slice(&self.lambda_half);
-        let saved_active = self.active.clone();
         let result = self.newton(&mut lambda);
         let (newton_iterations, mut solver_iterations, sweeps) = match result {
             Ok(v) => v,
+            Err(HpmError::NewtonNotConverged { .. })
+                if attempt == 0 && matches!(self.precond, Precond::Cholesky { age, .. } if age > 0) =>
+            {
+                // A stale factor may be the cause: refactorise at qⁿ and try once more.
+                self.scratch.lambda = lambda;
+                self.refactor_due = true;
+                return self.step_inner(1);
+            }
             Err(e) => {
                 self.scratch.lambda = lambda;
-                if self.active != saved_active {
-                    self.active = saved_active;
-                    self.factor_valid = false;
-                }
                 return Err(e);
             }
         };
-        // Check the lists stayed valid for q^{n+1}; otherwise redo the step with fresh lists.
-        let disp = self.max_displacement(&self.scratch.q_new);
-        if disp > half_skin {
+        // The lists must still hold every pair for q^{n+1}; otherwise redo with fresh lists.
+        if self.max_displacement(&self.scratch.q_new) > half_skin {
             self.scratch.lambda = lambda;
-            self.rebuild_neighbors()?;
-            let mut geom = std::mem::take(&mut self.geom);
-            self.model.geometry(&self.q, &self.nl, &self.slot_owner, &mut geom);
-            self.geom = geom;
-            self.analyse_pattern()?;
-            return self.step_inner();
+            if attempt > 1 {
+                return Err(HpmError::Geometry(format!(
+                    "step {}: particles move more than half the Verlet skin in one step; \
+                     reduce dt or increase the skin",
+                    self.step + 1
+                )));
+            }
+            return self.step_inner(attempt + 1);
         }
         // 3. Half kick: p^{n+1/2} = p* − Δt/2 G(qⁿ)ᵀ λ^{n+1/2} (force holds Gᵀλ).
         let mass = &self.model.mass;
@@ -622,23 +836,19 @@ impl<const D: usize> Simulation<D> {
                 *ph = kick(&self.p[i], mass[i]) - s.force[i] * (0.5 * dt);
             });
         });
-        // 4. Geometry and factorisation at q^{n+1}, then the momentum projection.
+        // 4. Geometry at q^{n+1}, then the momentum projection for λ^{n+1}.
         let mut geom_new = std::mem::take(&mut self.geom_new);
         timed(&mut self.timers.geometry, || {
-            self.model.geometry(&self.scratch.q_new, &self.nl, &self.slot_owner, &mut geom_new)
+            self.model
+                .geometry(&self.scratch.q_new, &self.nl, &self.slot_owner, &mut geom_new)
         });
         self.geom_new = geom_new;
-        let newton_active = self.active.clone();
+        let mut mu = std::mem::take(&mut self.scratch.mu);
+        mu.copy_from_slice(&self.pressure);
         let mut projection_sweeps = 0;
-        let mut mu = vec![0.0; nm];
-        loop {
+        let mut projection_iterations = 0;
+        let outcome = loop {
             projection_sweeps += 1;
-            if let Err(e) = self.assemble_and_factor(true) {
-                self.scratch.lambda = lambda;
-                self.active = saved_active;
-                self.factor_valid = false;
-                return Err(e);
-            }
             // rhs = (2/Δt) G(q^{n+1}) M⁻¹ (p^{n+1/2} + Δt/2 F)
             {
                 let mass = &self.model.mass;
@@ -647,25 +857,21 @@ impl<const D: usize> Simulation<D> {
                     .par_iter_mut()
                     .enumerate()
                     .for_each(|(i, v)| *v = kick(&s.p_half[i], mass[i]) / mass[i]);
-                self.model.gradient_times(&self.nl, &self.geom_new, &s.velocity, &mut s.rhs);
-                s.rhs.iter_mut().zip(&self.active).for_each(|(r, &a)| {
-                    *r = if a { *r * 2.0 / dt } else { 0.0 }
-                });
+                self.model
+                    .gradient_times(&self.nl, &self.geom_new, &s.velocity, &mut s.rhs);
+                s.rhs.iter_mut().for_each(|r| *r *= 2.0 / dt);
             }
-            let rhs = std::mem::take(&mut self.scratch.rhs);
-            let res = self.solve(&rhs, &mut mu);
+            let mut rhs = std::mem::take(&mut self.scratch.rhs);
+            self.mask(&mut rhs);
+            self.mask(&mut mu);
+            let res = self.projection_solve(true, &rhs, &mut mu);
             self.scratch.rhs = rhs;
             match res {
-                Ok(it) => solver_iterations += it,
-                Err(reason) => {
-                    self.scratch.lambda = lambda;
-                    self.active = saved_active;
-                    self.factor_valid = false;
-                    return Err(HpmError::LinearSolver { step: self.step + 1, reason });
-                }
+                Ok(it) => projection_iterations += it,
+                Err(e) => break Err(e),
             }
             if self.config.free_surface == FreeSurface::Reference {
-                break;
+                break Ok(());
             }
             // Unilateral: a constraint whose multiplier would pull (μ < 0) is released, so
             // the particle may leave the surface; repeat until no multiplier is negative.
@@ -676,47 +882,64 @@ impl<const D: usize> Simulation<D> {
                     changed = true;
                 }
             }
-            if !changed || projection_sweeps > 50 {
-                break;
+            self.all_active = self.active.iter().all(|&a| a);
+            if !changed {
+                break Ok(());
             }
-        }
-        for (m, &a) in mu.iter_mut().zip(&self.active) {
-            if !a {
-                *m = 0.0;
+            if projection_sweeps > 100 {
+                break Err(HpmError::LinearSolver {
+                    step: self.step + 1,
+                    reason: "the momentum-projection active set did not settle in 100 sweeps"
+                        .into(),
+                });
             }
+        };
+        if let Err(e) = outcome {
+            self.scratch.lambda = lambda;
+            self.scratch.mu = mu;
+            return Err(e);
         }
-        let mut p_new = vec![Vector::<D>::zeros(); nm];
+        solver_iterations += projection_iterations;
+        self.mask(&mut mu);
         let mass = &self.model.mass;
         timed(&mut self.timers.kicks, || {
             self.model
                 .gradient_transpose(&self.nl, &self.geom_new, &mu, &mut self.scratch.force);
-            let s = &self.scratch;
-            p_new.par_iter_mut().enumerate().for_each(|(i, pn)| {
+            let s = &mut self.scratch;
+            s.p_new.par_iter_mut().enumerate().for_each(|(i, pn)| {
                 *pn = kick(&s.p_half[i], mass[i]) - s.force[i] * (0.5 * dt);
             });
         });
-        if !p_new.iter().all(|p| p.iter().all(|c| c.is_finite()))
-            || !self.scratch.q_new[..nm].iter().all(|q| q.iter().all(|c| c.is_finite()))
-        {
+        let finite = self.scratch.p_new.iter().all(|p| p.iter().all(|c| c.is_finite()))
+            && self.scratch.q_new[..nm].iter().all(|q| q.iter().all(|c| c.is_finite()));
+        if !finite {
             self.scratch.lambda = lambda;
-            self.active = saved_active;
-            self.factor_valid = false;
-            return Err(HpmError::NonFinite { step: self.step + 1, what: "positions or momenta".into() });
+            self.scratch.mu = mu;
+            return Err(HpmError::NonFinite {
+                step: self.step + 1,
+                what: "positions or momenta".into(),
+            });
         }
         // Commit.
-        let dom = self.model.domain.clone();
+        let dom = &self.model.domain;
         for i in 0..nm {
             self.q[i] = dom.wrap(self.scratch.q_new[i]);
         }
-        // Keep the build positions in the same periodic image so displacements stay small.
-        self.p = p_new;
+        std::mem::swap(&mut self.p, &mut self.scratch.p_new);
         self.lambda_half.copy_from_slice(&lambda);
         self.scratch.lambda = lambda;
         self.pressure.copy_from_slice(&mu);
+        self.scratch.mu = mu;
         std::mem::swap(&mut self.geom, &mut self.geom_new);
-        // In the unilateral mode the Newton active set of the next step starts from the
-        // constraints that carry pressure now.
-        let _ = newton_active;
+        if let Precond::Cholesky { age, .. } = &mut self.precond {
+            *age += 1;
+            if newton_iterations > self.config.refactor_newton
+                || projection_iterations > self.config.refactor_cg
+                || *age >= self.config.refactor_max_age
+            {
+                self.refactor_due = true;
+            }
+        }
         self.step += 1;
         self.time = self.step as f64 * dt;
         let t0 = Instant::now();
@@ -733,8 +956,8 @@ impl<const D: usize> Simulation<D> {
         Ok(())
     }
 
-    /// Newton–Raphson on `g(q* − Δt²/2 M⁻¹ Gᵀ λ) = 0`. Leaves `q_new`, `force = Gᵀλ`.
-    /// Returns (Newton iterations, solver iterations, active-set sweeps).
+    /// Newton–Raphson on `g(q* − Δt²/2 M⁻¹ G(qⁿ)ᵀ λ) = 0`. Leaves `q_new` and
+    /// `force = G(qⁿ)ᵀ λ`. Returns (Newton iterations, solver iterations, active-set sweeps).
     fn newton(&mut self, lambda: &mut [f64]) -> Result<(u32, u32, u32)> {
         let nm = self.model.n_mobile;
         let dt = self.config.dt;
@@ -751,13 +974,14 @@ impl<const D: usize> Simulation<D> {
         loop {
             sweeps += 1;
             let mut it = 0usize;
-            let mut last = f64::INFINITY;
+            let mut best = f64::INFINITY;
             loop {
                 // q = q* − Δt²/2 M⁻¹ Gᵀ λ and its densities.
                 {
                     let s = &mut self.scratch;
                     timed(&mut self.timers.kicks, || {
-                        self.model.gradient_transpose(&self.nl, &self.geom, lambda, &mut s.force);
+                        self.model
+                            .gradient_transpose(&self.nl, &self.geom, lambda, &mut s.force);
                         let mass = &self.model.mass;
                         s.q_new[..nm].par_iter_mut().enumerate().for_each(|(i, qn)| {
                             *qn = s.q_star[i] - s.force[i] * (0.5 * dt * dt / mass[i]);
@@ -771,19 +995,17 @@ impl<const D: usize> Simulation<D> {
                 let model = &self.model;
                 let active = &self.active;
                 let s = &mut self.scratch;
-                // Residual on the active constraints (inactive ones must stay g ≤ 0).
                 let mut res = 0.0f64;
+                let mut finite = true;
                 for i in 0..nm {
                     let r = 1.0 - model.rho0[i] / s.rho[i];
+                    finite &= r.is_finite();
                     s.rhs[i] = if active[i] { model.volume[i] * r } else { 0.0 };
                     if active[i] {
                         res = res.max(r.abs());
                     }
-                    if !r.is_finite() {
-                        res = f64::NAN;
-                    }
                 }
-                if res.is_nan() {
+                if !finite {
                     return Err(HpmError::NonFinite {
                         step: self.step + 1,
                         what: format!("density during Newton iteration {it}"),
@@ -792,7 +1014,8 @@ impl<const D: usize> Simulation<D> {
                 if res <= tol {
                     break;
                 }
-                if it >= self.config.max_newton || (it > 5 && res > 10.0 * last.max(tol)) {
+                best = best.min(res);
+                if it >= self.config.max_newton || (it > 5 && res > 1e3 * best) {
                     return Err(HpmError::NewtonNotConverged {
                         step: self.step,
                         residual: res,
@@ -800,17 +1023,11 @@ impl<const D: usize> Simulation<D> {
                         tolerance: tol,
                     });
                 }
-                last = res;
-                let rhs = std::mem::take(&mut self.scratch.rhs);
-                let mut delta = std::mem::take(&mut self.scratch.delta);
-                let r = self.solve(&rhs, &mut delta);
-                self.scratch.rhs = rhs;
+                solver_it += self.newton_direction()?;
                 let scale = 2.0 / (dt * dt);
-                for (l, d) in lambda.iter_mut().zip(&delta) {
+                for (l, d) in lambda.iter_mut().zip(&self.scratch.delta) {
                     *l += scale * d;
                 }
-                self.scratch.delta = delta;
-                solver_it += r.map_err(|reason| HpmError::LinearSolver { step: self.step + 1, reason })?;
                 it += 1;
             }
             total_it += it as u32;
@@ -830,10 +1047,11 @@ impl<const D: usize> Simulation<D> {
                     changed = true;
                 }
             }
+            self.all_active = self.active.iter().all(|&a| a);
             if !changed {
                 return Ok((total_it, solver_it, sweeps));
             }
-            if sweeps > 100 {
+            if sweeps >= 100 {
                 return Err(HpmError::NewtonNotConverged {
                     step: self.step,
                     residual: f64::NAN,
@@ -841,7 +1059,6 @@ impl<const D: usize> Simulation<D> {
                     tolerance: tol,
                 });
             }
-            self.assemble_and_factor(false)?;
         }
     }
 
@@ -930,13 +1147,16 @@ impl<const D: usize> Simulation<D> {
     pub fn domain(&self) -> &Domain<D> {
         &self.model.domain
     }
-    /// Rows stored in the Newton matrix and entries of its Cholesky factor.
+    /// (rows, stored entries of `A`, entries of its Cholesky factor) of the last factorisation.
     pub fn matrix_stats(&self) -> (usize, usize, usize) {
-        let l = match &self.factor {
-            Factor::Cholesky(c) => c.factor_nnz(),
-            Factor::None => 0,
-        };
-        (self.matrix.n, self.matrix.nnz(), l)
+        match &self.precond {
+            Precond::Cholesky { chol, matrix, .. } => (matrix.n, matrix.nnz(), chol.factor_nnz()),
+            _ => (self.model.n_mobile, 0, 0),
+        }
+    }
+    /// Number of numeric factorisations so far.
+    pub fn factorizations(&self) -> u64 {
+        self.factorizations
     }
 
     /// Internal index → user index.

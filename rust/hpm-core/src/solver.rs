@@ -5,8 +5,9 @@
 //! - [`Cholesky`]: faer's sparse `LLᵀ` (AMD ordering, simplicial or supernodal chosen by
 //!   faer), with the symbolic analysis done once per sparsity pattern and only the
 //!   numeric factorisation repeated;
-//! - [`JacobiCg`]: conjugate gradients preconditioned by the diagonal, with deterministic
-//!   (fixed-order) reductions; no factorisation at all, useful where fill-in is large.
+//! - [`Pcg`]: preconditioned conjugate gradients on a matrix-free operator with
+//!   deterministic (fixed-order) reductions; preconditioned by a lagged Cholesky factor
+//!   or by the diagonal.
 
 use crate::error::HpmError;
 use faer::dyn_stack::{MemBuffer, MemStack};
@@ -164,17 +165,15 @@ impl Cholesky {
     }
 }
 
-/// Jacobi-preconditioned conjugate gradients on the assembled matrix.
+/// Preconditioned conjugate gradients with reusable scratch. The operator and the
+/// preconditioner are closures (`y = A x`, `z = P⁻¹ r`), so the matrix need not be
+/// assembled: RATTLE applies `G M⁻¹ Gᵀ` matrix-free.
 #[derive(Default)]
-pub struct JacobiCg {
+pub struct Pcg {
     r: Vec<f64>,
     z: Vec<f64>,
     p: Vec<f64>,
     ap: Vec<f64>,
-    inv_diag: Vec<f64>,
-    /// Relative residual target `|r| ≤ tol |b|`.
-    pub tolerance: f64,
-    pub max_iterations: usize,
 }
 
 /// Deterministic parallel dot product: fixed chunks, partial sums added in order.
@@ -188,49 +187,44 @@ pub fn dot(a: &[f64], b: &[f64]) -> f64 {
     partial.iter().sum()
 }
 
-impl JacobiCg {
-    pub fn new(tolerance: f64, max_iterations: usize) -> Self {
-        Self {
-            tolerance,
-            max_iterations,
-            ..Default::default()
-        }
-    }
-
-    /// Solves `A x = b`, `x` holding the initial guess on entry. Returns the iterations.
-    pub fn solve(&mut self, a: &SymmetricMatrix, b: &[f64], x: &mut [f64]) -> Result<usize, String> {
-        let n = a.n;
-        for v in [&mut self.r, &mut self.z, &mut self.p, &mut self.ap, &mut self.inv_diag] {
+impl Pcg {
+    /// Solves `A x = b` to `|b − A x| ≤ tol |b|`, `x` holding the initial guess.
+    /// Returns the iterations (operator applications after the first residual).
+    pub fn solve(
+        &mut self,
+        mut apply: impl FnMut(&[f64], &mut [f64]),
+        mut precond: impl FnMut(&[f64], &mut [f64]),
+        b: &[f64],
+        x: &mut [f64],
+        tol: f64,
+        max_iterations: usize,
+    ) -> Result<usize, String> {
+        let n = b.len();
+        for v in [&mut self.r, &mut self.z, &mut self.p, &mut self.ap] {
             v.resize(n, 0.0);
         }
-        for (c, d) in self.inv_diag.iter_mut().enumerate() {
-            let v = a.values[a.diag[c]];
-            *d = if v > 0.0 { 1.0 / v } else { 1.0 };
-        }
-        a.mul(x, &mut self.ap);
-        self.r
-            .par_iter_mut()
-            .zip(b.par_iter().zip(self.ap.par_iter()))
-            .for_each(|(r, (b, ax))| *r = b - ax);
         let bnorm = dot(b, b).sqrt();
         if bnorm == 0.0 {
             x.iter_mut().for_each(|v| *v = 0.0);
             return Ok(0);
         }
-        let target = self.tolerance * bnorm;
-        for ((z, r), d) in self.z.iter_mut().zip(&self.r).zip(&self.inv_diag) {
-            *z = r * d;
+        let target = tol * bnorm;
+        apply(x, &mut self.ap);
+        self.r
+            .par_iter_mut()
+            .zip(b.par_iter().zip(self.ap.par_iter()))
+            .for_each(|(r, (b, ax))| *r = b - ax);
+        if dot(&self.r, &self.r).sqrt() <= target {
+            return Ok(0);
         }
+        precond(&self.r, &mut self.z);
         self.p.copy_from_slice(&self.z);
         let mut rz = dot(&self.r, &self.z);
-        for it in 0..self.max_iterations {
-            if dot(&self.r, &self.r).sqrt() <= target {
-                return Ok(it);
-            }
-            a.mul(&self.p, &mut self.ap);
+        for it in 1..=max_iterations {
+            apply(&self.p, &mut self.ap);
             let pap = dot(&self.p, &self.ap);
-            if !(pap > 0.0) {
-                return Err(format!("CG breakdown: pᵀAp = {pap:e}"));
+            if !(pap > 0.0 && rz.is_finite()) {
+                return Err(format!("CG breakdown at iteration {it}: pᵀAp = {pap:e}"));
             }
             let alpha = rz / pap;
             x.par_iter_mut()
@@ -240,10 +234,14 @@ impl JacobiCg {
                 .par_iter_mut()
                 .zip(self.ap.par_iter())
                 .for_each(|(r, ap)| *r -= alpha * ap);
-            self.z
-                .par_iter_mut()
-                .zip(self.r.par_iter().zip(self.inv_diag.par_iter()))
-                .for_each(|(z, (r, d))| *z = r * d);
+            let rnorm = dot(&self.r, &self.r).sqrt();
+            if !rnorm.is_finite() {
+                return Err(format!("CG produced a non-finite residual at iteration {it}"));
+            }
+            if rnorm <= target {
+                return Ok(it);
+            }
+            precond(&self.r, &mut self.z);
             let rz_new = dot(&self.r, &self.z);
             let beta = rz_new / rz;
             rz = rz_new;
@@ -252,12 +250,10 @@ impl JacobiCg {
                 .zip(self.z.par_iter())
                 .for_each(|(p, z)| *p = z + beta * *p);
         }
-        if dot(&self.r, &self.r).sqrt() <= target {
-            return Ok(self.max_iterations);
-        }
         Err(format!(
-            "CG did not reach relative residual {:.1e} in {} iterations",
-            self.tolerance, self.max_iterations
+            "CG did not reach relative residual {tol:.1e} in {max_iterations} iterations \
+             (reached {:.2e})",
+            dot(&self.r, &self.r).sqrt() / bnorm
         ))
     }
 }
@@ -298,9 +294,19 @@ mod tests {
         chol.solve_in_place(&mut x);
         let err = x.iter().zip(&x_true).map(|(u, v)| (u - v).abs()).fold(0.0, f64::max);
         assert!(err < 1e-12, "cholesky error {err}");
-        let mut cg = JacobiCg::new(1e-12, 1000);
+        let mut cg = Pcg::default();
         let mut y = vec![0.0; 200];
-        let it = cg.solve(&a, &b, &mut y).unwrap();
+        let diag: Vec<f64> = a.diag.iter().map(|&d| a.values[d]).collect();
+        let it = cg
+            .solve(
+                |x, y| a.mul(x, y),
+                |r, z| z.iter_mut().zip(r).zip(&diag).for_each(|((z, r), d)| *z = r / d),
+                &b,
+                &mut y,
+                1e-12,
+                1000,
+            )
+            .unwrap();
         assert!(it > 0);
         let err = y.iter().zip(&x_true).map(|(u, v)| (u - v).abs()).fold(0.0, f64::max);
         assert!(err < 1e-9, "cg error {err}");

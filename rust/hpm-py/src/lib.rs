@@ -1,3 +1,482 @@
+//! Python bindings of `hpm-core`: the extension module `hpm_rs._core`.
+//!
+//! Thin: arrays are checked and converted here, every numeric step runs in Rust with the
+//! GIL released, and core errors become Python exceptions.
+
+use hpm_core::scenes::StandingWave;
+use hpm_core::{
+    Config, Domain, FreeSurface, HpmError, KernelKind, Kind, LinearSolverKind, ParticleInput,
+    StepDiagnostics, Vector,
+};
+use numpy::{
+    AllowTypeChange, IntoPyArray, PyArray1, PyArray2, PyArrayLike1, PyArrayLike2,
+    PyArrayMethods, PyUntypedArrayMethods,
+};
+use pyo3::create_exception;
+use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+create_exception!(_core, SimulationError, PyRuntimeError, "A step failed; the simulation stays at its last good state.");
+create_exception!(_core, ConvergenceError, SimulationError, "Newton-Raphson for the position constraints did not converge.");
+create_exception!(_core, SolverError, SimulationError, "A sparse factorisation or iterative solve failed.");
+create_exception!(_core, NonFiniteError, SimulationError, "The state became NaN or infinite.");
+
+fn to_py(e: HpmError) -> PyErr {
+    let msg = e.to_string();
+    match e {
+        HpmError::InvalidInput(_) => PyValueError::new_err(msg),
+        HpmError::NewtonNotConverged { .. } => ConvergenceError::new_err(msg),
+        HpmError::LinearSolver { .. } => SolverError::new_err(msg),
+        HpmError::NonFinite { .. } => NonFiniteError::new_err(msg),
+        HpmError::Geometry(_) => SimulationError::new_err(msg),
+    }
+}
+
+enum Inner {
+    D2(Box<hpm_core::Simulation<2>>),
+    D3(Box<hpm_core::Simulation<3>>),
+}
+
+macro_rules! with_sim {
+    ($self:expr, $s:ident => $body:expr) => {
+        match &$self.inner {
+            Inner::D2($s) => $body,
+            Inner::D3($s) => $body,
+        }
+    };
+}
+
+macro_rules! with_sim_mut {
+    ($self:expr, $s:ident => $body:expr) => {
+        match &mut $self.inner {
+            Inner::D2($s) => $body,
+            Inner::D3($s) => $body,
+        }
+    };
+}
+
+/// An incompressible Hamiltonian particle fluid advanced by RATTLE.
+#[pyclass(module = "hpm_rs._core")]
+struct Simulation {
+    inner: Inner,
+}
+
+fn rows<const D: usize>(a: &PyArrayLike2<'_, f64, AllowTypeChange>, name: &str, n: Option<usize>) -> PyResult<Vec<Vector<D>>> {
+    let v = a.as_array();
+    let shape = v.shape();
+    if shape[1] != D || n.is_some_and(|n| shape[0] != n) {
+        return Err(PyValueError::new_err(format!(
+            "{name} must have shape ({}, {D}), got {:?}",
+            n.map(|n| n.to_string()).unwrap_or_else(|| "N".into()),
+            shape
+        )));
+    }
+    Ok(v.outer_iter()
+        .map(|r| {
+            let mut x = Vector::<D>::zeros();
+            for a in 0..D {
+                x[a] = r[a];
+            }
+            x
+        })
+        .collect())
+}
+
+fn vector<const D: usize>(v: &Option<Vec<f64>>, name: &str, default: Vector<D>) -> PyResult<Vector<D>> {
+    match v {
+        None => Ok(default),
+        Some(v) if v.len() == D => Ok(Vector::<D>::from_column_slice(v)),
+        Some(v) => Err(PyValueError::new_err(format!("{name} must have {D} components, got {}", v.len()))),
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn build<const D: usize>(
+    positions: &PyArrayLike2<'_, f64, AllowTypeChange>,
+    velocities: &PyArrayLike2<'_, f64, AllowTypeChange>,
+    masses: Vec<f64>,
+    kinds: Vec<Kind>,
+    volumes: Option<Vec<f64>>,
+    box_lo: Option<Vec<f64>>,
+    box_hi: Option<Vec<f64>>,
+    periodic: Option<Vec<bool>>,
+    gravity: Option<Vec<f64>>,
+    walls: Vec<(usize, f64, i32, usize)>,
+    config: ConfigArgs,
+) -> PyResult<hpm_core::Simulation<D>> {
+    let n = masses.len();
+    let q = rows::<D>(positions, "positions", Some(n))?;
+    let v = rows::<D>(velocities, "velocities", Some(n))?;
+    let periodic_v = periodic.unwrap_or_else(|| vec![false; D]);
+    if periodic_v.len() != D {
+        return Err(PyValueError::new_err(format!("periodic must have {D} entries, got {}", periodic_v.len())));
+    }
+    let mut per = [false; D];
+    per.copy_from_slice(&periodic_v);
+    if per.iter().any(|&p| p) && (box_lo.is_none() || box_hi.is_none()) {
+        return Err(PyValueError::new_err("periodic axes need box_lo and box_hi"));
+    }
+    let lo = vector::<D>(&box_lo, "box_lo", Vector::<D>::zeros())?;
+    let hi = vector::<D>(&box_hi, "box_hi", Vector::<D>::zeros())?;
+    let domain = Domain::new(lo, hi, per).map_err(to_py)?;
+    let mut cfg = Config::<D>::new(config.spacing, config.dt);
+    cfg.gravity = vector::<D>(&gravity, "gravity", Vector::<D>::zeros())?;
+    cfg.kernel = KernelKind::parse(&config.kernel).map_err(to_py)?;
+    cfg.support = config.support;
+    cfg.tolerance = config.tolerance;
+    cfg.max_newton = config.max_newton;
+    cfg.free_surface = FreeSurface::parse(&config.free_surface).map_err(to_py)?;
+    cfg.rest_density = config.rest_density;
+    cfg.linear_solver = LinearSolverKind::parse(&config.linear_solver).map_err(to_py)?;
+    cfg.skin = config.skin;
+    cfg.threads = config.threads;
+    let input = ParticleInput { positions: q, velocities: v, masses, kinds, volumes };
+    hpm_core::Simulation::with_planar_walls(input, domain, cfg, walls).map_err(to_py)
+}
+
+struct ConfigArgs {
+    dt: f64,
+    spacing: f64,
+    kernel: String,
+    support: f64,
+    tolerance: f64,
+    max_newton: usize,
+    free_surface: String,
+    rest_density: Option<f64>,
+    linear_solver: String,
+    skin: f64,
+    threads: usize,
+}
+
+fn vec2d<'py, const D: usize>(py: Python<'py>, v: &[Vector<D>]) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let flat: Vec<f64> = v.iter().flat_map(|x| x.iter().copied()).collect();
+    flat.into_pyarray(py).reshape([v.len(), D])
+}
+
+fn history_dict<'py>(py: Python<'py>, h: &[StepDiagnostics]) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    macro_rules! col {
+        ($name:expr, $f:expr) => {
+            d.set_item($name, h.iter().map($f).collect::<Vec<f64>>().into_pyarray(py))?;
+        };
+    }
+    col!("step", |x| x.step as f64);
+    col!("time", |x| x.time);
+    col!("e_kinetic", |x| x.e_kinetic);
+    col!("e_potential", |x| x.e_potential);
+    col!("e_total", |x| x.e_total);
+    for (k, axis) in ["x", "y", "z"].iter().enumerate() {
+        col!(format!("momentum_{axis}"), |x| x.momentum[k]);
+        col!(format!("angular_momentum_{axis}"), |x| x.angular_momentum[k]);
+    }
+    col!("residual_max", |x| x.residual_max);
+    col!("residual_rms", |x| x.residual_rms);
+    col!("newton_iterations", |x| x.newton_iterations as f64);
+    col!("solver_iterations", |x| x.solver_iterations as f64);
+    col!("active_set_sweeps", |x| x.active_set_sweeps as f64);
+    col!("active_constraints", |x| x.active_constraints as f64);
+    col!("rebuilt", |x| if x.rebuilt { 1.0 } else { 0.0 });
+    Ok(d)
+}
+
+#[pymethods]
+impl Simulation {
+    #[new]
+    #[pyo3(signature = (
+        positions, velocities, masses, kinds, *, dt, spacing, box_lo=None, box_hi=None,
+        periodic=None, gravity=None, kernel="wendland_c2".to_string(), support=2.5,
+        tolerance=1e-10, max_newton=50, free_surface="reference".to_string(),
+        rest_density=None, linear_solver="cholesky".to_string(), skin=0.3, threads=0,
+        volumes=None, planar_walls=None
+    ))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        py: Python<'_>,
+        positions: PyArrayLike2<'_, f64, AllowTypeChange>,
+        velocities: PyArrayLike2<'_, f64, AllowTypeChange>,
+        masses: PyArrayLike1<'_, f64, AllowTypeChange>,
+        kinds: PyArrayLike1<'_, i64, AllowTypeChange>,
+        dt: f64,
+        spacing: f64,
+        box_lo: Option<Vec<f64>>,
+        box_hi: Option<Vec<f64>>,
+        periodic: Option<Vec<bool>>,
+        gravity: Option<Vec<f64>>,
+        kernel: String,
+        support: f64,
+        tolerance: f64,
+        max_newton: usize,
+        free_surface: String,
+        rest_density: Option<f64>,
+        linear_solver: String,
+        skin: f64,
+        threads: usize,
+        volumes: Option<PyArrayLike1<'_, f64, AllowTypeChange>>,
+        planar_walls: Option<Vec<(usize, f64, i32, usize)>>,
+    ) -> PyResult<Self> {
+        let masses: Vec<f64> = masses.as_array().iter().copied().collect();
+        let n = masses.len();
+        let kinds_arr = kinds.as_array();
+        if kinds_arr.len() != n {
+            return Err(PyValueError::new_err(format!("kinds has {} entries for {n} masses", kinds_arr.len())));
+        }
+        let mut kinds_v = Vec::with_capacity(n);
+        for (i, &k) in kinds_arr.iter().enumerate() {
+            kinds_v.push(match k {
+                0 => Kind::Fluid,
+                1 => Kind::Wall,
+                other => {
+                    return Err(PyValueError::new_err(format!(
+                        "kinds[{i}] = {other}: expected 0 (fluid) or 1 (wall)"
+                    )))
+                }
+            });
+        }
+        let volumes: Option<Vec<f64>> = volumes.map(|v| v.as_array().iter().copied().collect());
+        let shape = positions.shape().to_vec();
+        if shape.len() != 2 {
+            return Err(PyValueError::new_err(format!("positions must be a 2-D array, got shape {shape:?}")));
+        }
+        let dim = shape[1];
+        let cfg = ConfigArgs {
+            dt,
+            spacing,
+            kernel,
+            support,
+            tolerance,
+            max_newton,
+            free_surface,
+            rest_density,
+            linear_solver,
+            skin,
+            threads,
+        };
+        let walls = planar_walls.unwrap_or_default();
+        let inner = match dim {
+            2 => {
+                let s = build::<2>(&positions, &velocities, masses, kinds_v, volumes, box_lo, box_hi, periodic, gravity, walls, cfg)?;
+                Inner::D2(Box::new(s))
+            }
+            3 => {
+                let s = build::<3>(&positions, &velocities, masses, kinds_v, volumes, box_lo, box_hi, periodic, gravity, walls, cfg)?;
+                Inner::D3(Box::new(s))
+            }
+            other => {
+                return Err(PyValueError::new_err(format!(
+                    "positions must have 2 or 3 columns (the dimension), got {other}"
+                )))
+            }
+        };
+        let _ = py;
+        Ok(Self { inner })
+    }
+
+    #[getter]
+    fn dim(&self) -> usize {
+        match self.inner {
+            Inner::D2(_) => 2,
+            Inner::D3(_) => 3,
+        }
+    }
+    #[getter]
+    fn n_particles(&self) -> usize {
+        with_sim!(self, s => s.n_particles())
+    }
+    #[getter]
+    fn n_fluid(&self) -> usize {
+        with_sim!(self, s => s.n_fluid())
+    }
+    #[getter]
+    fn time(&self) -> f64 {
+        with_sim!(self, s => s.time())
+    }
+    #[getter]
+    fn step_count(&self) -> u64 {
+        with_sim!(self, s => s.step_count())
+    }
+    #[getter]
+    fn dt(&self) -> f64 {
+        with_sim!(self, s => s.config().dt)
+    }
+    #[getter]
+    fn positions<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        with_sim!(self, s => vec2d(py, &s.positions()))
+    }
+    #[getter]
+    fn velocities<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        with_sim!(self, s => vec2d(py, &s.velocities()))
+    }
+    #[getter]
+    fn masses<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        with_sim!(self, s => {
+            let mut out = vec![0.0; s.n_particles()];
+            for (k, &u) in s.order().iter().enumerate() {
+                out[u] = s.masses_internal()[k];
+            }
+            out.into_pyarray(py)
+        })
+    }
+    #[getter]
+    fn kinds<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<i8>> {
+        with_sim!(self, s => {
+            let ones = vec![0i8; s.n_fluid()];
+            s.gather_user(&ones, 1i8).into_pyarray(py)
+        })
+    }
+    /// Pressure λ (fluid; walls 0).
+    #[getter]
+    fn pressure<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        with_sim!(self, s => s.gather_user(s.pressure_internal(), 0.0).into_pyarray(py))
+    }
+    /// Density ρ (fluid; walls NaN).
+    #[getter]
+    fn density<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        with_sim!(self, s => s.gather_user(s.density_internal(), f64::NAN).into_pyarray(py))
+    }
+    #[getter]
+    fn rest_density<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        with_sim!(self, s => s.gather_user(s.rest_density_internal(), f64::NAN).into_pyarray(py))
+    }
+
+    /// Advance `n` steps with the GIL released; Ctrl-C stops between steps.
+    #[pyo3(signature = (n=1))]
+    fn step(&mut self, py: Python<'_>, n: u64) -> PyResult<()> {
+        for _ in 0..n {
+            let r = with_sim_mut!(self, s => py.detach(|| s.step_once()));
+            r.map_err(to_py)?;
+            py.check_signals()?;
+        }
+        Ok(())
+    }
+
+    /// Kernel-smoothed fluid volume fraction at points (M, D).
+    fn colour<'py>(&self, py: Python<'py>, points: PyArrayLike2<'py, f64, AllowTypeChange>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        match &self.inner {
+            Inner::D2(s) => {
+                let p = rows::<2>(&points, "points", None)?;
+                Ok(py.detach(|| s.colour(&p)).into_pyarray(py))
+            }
+            Inner::D3(s) => {
+                let p = rows::<3>(&points, "points", None)?;
+                Ok(py.detach(|| s.colour(&p)).into_pyarray(py))
+            }
+        }
+    }
+
+    fn diagnostics<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        with_sim!(self, s => history_dict(py, s.history()))
+    }
+
+    fn last_diagnostics<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let d = with_sim!(self, s => history_dict(py, &s.history()[s.history().len().saturating_sub(1)..]))?;
+        let out = PyDict::new(py);
+        for (k, v) in d.iter() {
+            let arr = v.cast_into::<PyArray1<f64>>()?;
+            let x: f64 = arr.readonly().as_slice()?.first().copied().unwrap_or(f64::NAN);
+            out.set_item(k, x)?;
+        }
+        Ok(out)
+    }
+
+    fn clear_diagnostics(&mut self) {
+        with_sim_mut!(self, s => s.clear_history())
+    }
+
+    fn timers<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let d = PyDict::new(py);
+        for (k, v) in with_sim!(self, s => s.timers().entries()) {
+            d.set_item(k, v)?;
+        }
+        Ok(d)
+    }
+
+    fn info<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let d = PyDict::new(py);
+        d.set_item("dim", self.dim())?;
+        with_sim!(self, s => {
+            let c = s.config();
+            d.set_item("spacing", c.spacing)?;
+            d.set_item("support", c.support)?;
+            d.set_item("support_radius", s.kernel().radius())?;
+            d.set_item("kernel", c.kernel.name())?;
+            d.set_item("dt", c.dt)?;
+            d.set_item("tolerance", c.tolerance)?;
+            d.set_item("free_surface", c.free_surface.name())?;
+            d.set_item("linear_solver", c.linear_solver.name())?;
+            d.set_item("skin", c.skin)?;
+            d.set_item("threads", c.threads)?;
+            d.set_item("gravity", c.gravity.as_slice().to_vec())?;
+            d.set_item("n_particles", s.n_particles())?;
+            d.set_item("n_fluid", s.n_fluid())?;
+            d.set_item("neighbor_rebuilds", s.rebuilds())?;
+            d.set_item("factorizations", s.factorizations())?;
+            let (rows, nnz, lnnz) = s.matrix_stats();
+            d.set_item("matrix_rows", rows)?;
+            d.set_item("matrix_nnz", nnz)?;
+            d.set_item("factor_nnz", lnnz)?;
+            let dom = s.domain();
+            d.set_item("box_lo", dom.lo.as_slice().to_vec())?;
+            d.set_item("box_hi", dom.hi.as_slice().to_vec())?;
+            d.set_item("periodic", dom.periodic.to_vec())?;
+            let (lo, hi) = (dom.lo.as_slice(), dom.hi.as_slice());
+            if dom.periodic.get(2).copied().unwrap_or(false) {
+                d.set_item("slab_thickness", hi[2] - lo[2])?;
+            }
+        });
+        Ok(d)
+    }
+}
+
+/// The paper's standing-wave particle set.
+#[pyfunction]
+#[pyo3(signature = (dim=2, spacing=0.01, amplitude=0.1, depth=1.0, wavelength=2.0, density=1000.0, wall_layers=3, slab_layers=8))]
+#[allow(clippy::too_many_arguments)]
+fn standing_wave<'py>(
+    py: Python<'py>,
+    dim: usize,
+    spacing: f64,
+    amplitude: f64,
+    depth: f64,
+    wavelength: f64,
+    density: f64,
+    wall_layers: usize,
+    slab_layers: usize,
+) -> PyResult<Bound<'py, PyDict>> {
+    let scene = StandingWave { spacing, amplitude, depth, wavelength, density, wall_layers, slab_layers };
+    let d = PyDict::new(py);
+    macro_rules! fill {
+        ($D:literal) => {{
+            let (input, domain) = scene.build::<$D>().map_err(to_py)?;
+            d.set_item("positions", vec2d(py, &input.positions)?)?;
+            d.set_item("velocities", vec2d(py, &input.velocities)?)?;
+            d.set_item("masses", input.masses.into_pyarray(py))?;
+            let kinds: Vec<i8> = input.kinds.iter().map(|k| if *k == Kind::Fluid { 0 } else { 1 }).collect();
+            d.set_item("kinds", kinds.into_pyarray(py))?;
+            d.set_item("box_lo", domain.lo.as_slice().to_vec())?;
+            d.set_item("box_hi", domain.hi.as_slice().to_vec())?;
+            d.set_item("periodic", domain.periodic.to_vec())?;
+        }};
+    }
+    match dim {
+        2 => fill!(2),
+        3 => fill!(3),
+        other => return Err(PyValueError::new_err(format!("dim must be 2 or 3, got {other}"))),
+    }
+    d.set_item("spacing", spacing)?;
+    d.set_item("wall_layers", wall_layers)?;
+    Ok(d)
+}
+
 #[pymodule]
-fn _core(_m: &Bound<'_, PyModule>) -> PyResult<()> { Ok(()) }
+fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    m.add_class::<Simulation>()?;
+    m.add_function(wrap_pyfunction!(standing_wave, m)?)?;
+    let py = m.py();
+    m.add("SimulationError", py.get_type::<SimulationError>())?;
+    m.add("ConvergenceError", py.get_type::<ConvergenceError>())?;
+    m.add("SolverError", py.get_type::<SolverError>())?;
+    m.add("NonFiniteError", py.get_type::<NonFiniteError>())?;
+    Ok(())
+}

@@ -1,0 +1,35 @@
+"""hpm_rs: the Hamiltonian particle method of Suzuki & Koshizuka for incompressible
+free-surface flow, with a Rust core (``hpm_rs._core``) and a Python front.
+
+* :class:`Simulation` — the particle fluid advanced by RATTLE (compiled extension);
+* :func:`standing_wave` — the paper's standing-wave particle set;
+* :mod:`hpm_rs.scenes` — ready-to-run simulations (``standing_wave_simulation``);
+* :mod:`hpm_rs.theory` — linear, second-order and fully nonlinear references;
+* :mod:`hpm_rs.surface` — free-surface elevation from the colour field;
+* ``hpm-rs`` / ``python -m hpm_rs`` — the command line (:mod:`hpm_rs.cli`).
+"""
+
+# The extension first: the package is useless without it.
+from ._core import (  # noqa: I001
+    ConvergenceError,
+    NonFiniteError,
+    Simulation,
+    SimulationError,
+    SolverError,
+    __version__,
+    standing_wave,
+)
+from . import scenes, surface, theory
+
+__all__ = [
+    "ConvergenceError",
+    "NonFiniteError",
+    "Simulation",
+    "SimulationError",
+    "SolverError",
+    "__version__",
+    "scenes",
+    "standing_wave",
+    "surface",
+    "theory",
+]

@@ -1,0 +1,107 @@
+"""Type stubs of the compiled extension ``hpm_rs._core`` (Rust, PyO3)."""
+
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__version__: str
+
+class SimulationError(RuntimeError):
+    """A step failed; the simulation stays at its last good state."""
+
+class ConvergenceError(SimulationError):
+    """Newton-Raphson for the position constraints did not converge."""
+
+class SolverError(SimulationError):
+    """A sparse factorisation or iterative solve failed."""
+
+class NonFiniteError(SimulationError):
+    """The state became NaN or infinite."""
+
+class Simulation:
+    """An incompressible Hamiltonian particle fluid advanced by RATTLE.
+
+    Particles are given in any order; every per-particle array returned is in that order.
+    ``kinds``: 0 = fluid (moves, carries one density constraint), 1 = wall (fixed).
+    ``planar_walls``: ``(axis, position, side, layers)`` tuples; each is ``layers`` lattice
+    layers of wall particles smeared uniformly along the other axes (side -1: the wall lies
+    at coordinates below ``position``, +1: above), so the tangential momentum is an exact
+    symmetry of the discrete Lagrangian.
+    """
+
+    def __init__(
+        self,
+        positions: ArrayLike,
+        velocities: ArrayLike,
+        masses: ArrayLike,
+        kinds: ArrayLike,
+        *,
+        dt: float,
+        spacing: float,
+        box_lo: Sequence[float] | None = None,
+        box_hi: Sequence[float] | None = None,
+        periodic: Sequence[bool] | None = None,
+        gravity: Sequence[float] | None = None,
+        kernel: str = "wendland_c2",
+        support: float = 2.5,
+        tolerance: float = 1e-10,
+        max_newton: int = 50,
+        free_surface: str = "reference",
+        rest_density: float | None = None,
+        linear_solver: str = "cholesky",
+        skin: float = 0.3,
+        threads: int = 0,
+        volumes: ArrayLike | None = None,
+        planar_walls: Sequence[tuple[int, float, int, int]] | None = None,
+    ) -> None: ...
+    @property
+    def dim(self) -> int: ...
+    @property
+    def n_particles(self) -> int: ...
+    @property
+    def n_fluid(self) -> int: ...
+    @property
+    def time(self) -> float: ...
+    @property
+    def step_count(self) -> int: ...
+    @property
+    def dt(self) -> float: ...
+    @property
+    def positions(self) -> NDArray[np.float64]: ...
+    @property
+    def velocities(self) -> NDArray[np.float64]: ...
+    @property
+    def masses(self) -> NDArray[np.float64]: ...
+    @property
+    def kinds(self) -> NDArray[np.int8]: ...
+    @property
+    def pressure(self) -> NDArray[np.float64]: ...
+    @property
+    def density(self) -> NDArray[np.float64]: ...
+    @property
+    def rest_density(self) -> NDArray[np.float64]: ...
+    def step(self, n: int = 1) -> None:
+        """Advance ``n`` steps with the GIL released; Ctrl-C stops between steps."""
+    def colour(self, points: ArrayLike) -> NDArray[np.float64]:
+        """Kernel-smoothed fluid volume fraction ``sum_j V_j f(|x - q_j|)`` at ``points``."""
+    def diagnostics(self) -> dict[str, NDArray[np.float64]]:
+        """Per-step history since the start (or the last ``clear_diagnostics``)."""
+    def last_diagnostics(self) -> dict[str, float]: ...
+    def clear_diagnostics(self) -> None: ...
+    def timers(self) -> dict[str, float]:
+        """Accumulated wall time per phase in seconds."""
+    def info(self) -> dict[str, object]: ...
+
+def standing_wave(
+    dim: int = 2,
+    spacing: float = 0.01,
+    amplitude: float = 0.1,
+    depth: float = 1.0,
+    wavelength: float = 2.0,
+    density: float = 1000.0,
+    wall_layers: int = 3,
+    slab_layers: int = 8,
+) -> dict[str, object]:
+    """The paper's standing-wave particle set: keys positions, velocities, masses, kinds,
+    box_lo, box_hi, periodic, spacing."""

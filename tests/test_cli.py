@@ -1,0 +1,92 @@
+"""The ``hpm-rs`` command line on a tiny, short standing wave (needs the extension)."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("hpm_rs._core")
+
+from hpm_rs import cli
+
+REQUIRED_COLUMNS = {
+    "t",
+    "eta_centre",
+    "e_kinetic",
+    "e_potential",
+    "e_total",
+    "momentum_x",
+    "momentum_y",
+    "angular_momentum",
+    "residual_max",
+    "newton_iterations",
+}
+
+
+def test_list(capsys: pytest.CaptureFixture[str]) -> None:
+    assert cli.main(["list"]) == 0
+    assert "standing-wave" in capsys.readouterr().out
+
+
+def test_run_standing_wave(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    code = cli.main(
+        ["run", "standing-wave", "--dx", "0.04", "--t-end", "0.05", "--quiet", "--out", str(out)]
+    )
+    assert code == 0
+    for name in ("timeseries.csv", "summary.json", "eta_centre.png", "energy.png"):
+        assert (out / name).is_file(), name
+
+    with (out / "timeseries.csv").open(newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert REQUIRED_COLUMNS <= set(rows[0])
+    assert len(rows) == 11  # t = 0, 0.005, ..., 0.05
+    assert float(rows[0]["t"]) == 0.0
+    assert float(rows[-1]["t"]) == pytest.approx(0.05)
+    etas = [float(r["eta_centre"]) for r in rows]
+    assert all(abs(e) < 0.2 for e in etas)
+
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["error"] is None
+    assert summary["steps"] == 50
+    assert summary["particles"] > 0 and summary["fluid_particles"] > 0
+    for key in (
+        "wall_time_s",
+        "steps_per_second",
+        "timers",
+        "energy_error_max",
+        "momentum_x_max",
+        "residual_max_max",
+        "newton_iterations_mean",
+        "surface_estimator",
+        "rms_error_over_amplitude",
+    ):
+        assert key in summary, key
+    assert summary["surface_estimator"]["threshold"] == 0.5
+    rms = summary["rms_error_over_amplitude"]["0-3.4s"]
+    assert rms["t_max"] == pytest.approx(0.05)
+    assert rms["nonlinear"] is not None
+
+
+def test_invalid_input_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # 2 m is not a whole number of 0.03 m spacings
+    code = cli.main(
+        [
+            "run",
+            "standing-wave",
+            "--dx",
+            "0.03",
+            "--t-end",
+            "0.01",
+            "--quiet",
+            "--out",
+            str(tmp_path),
+        ]
+    )
+    assert code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("hpm-rs: error:")
+    assert json.loads((tmp_path / "summary.json").read_text())["error"]
