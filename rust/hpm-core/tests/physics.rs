@@ -1,0 +1,381 @@
+//! Physics and behaviour of the fluid solver: conservation, exact gradients, Newton,
+//! hydrostatics, 2D and 3D, failure semantics.
+
+use hpm_core::fluid::{FluidModel, Geometry, PlanarWall};
+use hpm_core::neighbors::NeighborList;
+use hpm_core::scenes::StandingWave;
+use hpm_core::{
+    Config, Domain, HpmError, Kernel, KernelKind, Kind, ParticleInput, Simulation, Vector,
+};
+
+/// A disc of fluid (lattice) in free space, spinning and drifting.
+fn spinning_drop(radius_cells: i32, dx: f64) -> ParticleInput<2> {
+    let mut positions = Vec::new();
+    let mut velocities = Vec::new();
+    for i in -radius_cells..=radius_cells {
+        for j in -radius_cells..=radius_cells {
+            let q = Vector::<2>::new(i as f64 * dx, j as f64 * dx);
+            if q.norm() <= radius_cells as f64 * dx {
+                positions.push(q);
+                // rigid rotation + translation: divergence free.
+                velocities.push(Vector::<2>::new(0.3 - 2.0 * q[1], 0.1 + 2.0 * q[0]));
+            }
+        }
+    }
+    let n = positions.len();
+    ParticleInput {
+        positions,
+        velocities,
+        masses: vec![1000.0 * dx * dx; n],
+        kinds: vec![Kind::Fluid; n],
+        volumes: None,
+    }
+}
+
+#[test]
+fn free_drop_conserves_momentum_and_angular_momentum_to_round_off() {
+    let dx = 0.05;
+    let mut cfg = Config::<2>::new(dx, 2e-3);
+    cfg.threads = 2;
+    let mut sim = Simulation::new(spinning_drop(6, dx), Domain::open(), cfg).unwrap();
+    sim.advance(100).unwrap();
+    let h = sim.history();
+    let (a, b) = (&h[0], h.last().unwrap());
+    let pscale = a.momentum[0].abs() + a.momentum[1].abs();
+    for k in 0..2 {
+        assert!(
+            (a.momentum[k] - b.momentum[k]).abs() < 1e-12 * pscale,
+            "momentum {k}: {} -> {}",
+            a.momentum[k],
+            b.momentum[k]
+        );
+    }
+    let lscale = a.angular_momentum[2].abs();
+    assert!(lscale > 0.0);
+    assert!(
+        (a.angular_momentum[2] - b.angular_momentum[2]).abs() < 1e-11 * lscale,
+        "angular momentum {} -> {}",
+        a.angular_momentum[2],
+        b.angular_momentum[2]
+    );
+    let emax = h.iter().map(|d| (d.e_total - a.e_total).abs()).fold(0.0, f64::max);
+    assert!(emax < 1e-4 * a.e_kinetic, "energy error {emax} of {}", a.e_kinetic);
+    assert!(h.iter().all(|d| d.residual_max <= 1e-10));
+}
+
+/// Σ λ_i g_i(q) for the model, evaluated from scratch.
+fn lagrange_term<const D: usize>(model: &FluidModel<D>, q: &[Vector<D>], lambda: &[f64]) -> f64 {
+    let nl = NeighborList::build(q, model.n_mobile, &model.domain, model.kernel.radius()).unwrap();
+    let mut rho = vec![0.0; model.n_mobile];
+    model.density(q, &nl, &mut rho);
+    (0..model.n_mobile)
+        .map(|i| lambda[i] * model.volume[i] * (1.0 - model.rho0[i] / rho[i]))
+        .sum()
+}
+
+fn jacobian_check<const D: usize>(walls: Vec<PlanarWall>, periodic: [bool; D]) {
+    // A jittered lattice with a few wall particles, some pairs across the periodic seam.
+    let dx = 0.1;
+    let mut q = Vec::new();
+    let mut seed = 12345u64;
+    let mut rnd = || {
+        seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+    };
+    let n_side = 6;
+    let total = if D == 2 { n_side * n_side } else { n_side * n_side * 4 };
+    for k in 0..total {
+        let mut x = Vector::<D>::zeros();
+        x[0] = (k % n_side) as f64 * dx + 0.3 * dx * rnd();
+        x[1] = ((k / n_side) % n_side) as f64 * dx + 0.3 * dx * rnd() + 0.05;
+        if D == 3 {
+            x[2] = (k / (n_side * n_side)) as f64 * dx + 0.3 * dx * rnd();
+        }
+        q.push(x);
+    }
+    let n_mobile = q.len();
+    for k in 0..n_side {
+        let mut x = Vector::<D>::zeros();
+        x[0] = k as f64 * dx;
+        x[1] = -0.5 * dx;
+        q.push(x); // wall particles
+    }
+    let mut hi = Vector::<D>::repeat(n_side as f64 * dx);
+    if D == 3 {
+        hi[2] = 4.0 * dx;
+    }
+    let lo = Vector::<D>::repeat(0.0) - Vector::<D>::repeat(0.5 * dx);
+    let domain = Domain::new(lo, hi - Vector::<D>::repeat(0.5 * dx), periodic).unwrap();
+    for x in q.iter_mut() {
+        *x = domain.wrap(*x);
+    }
+    let kernel = Kernel::<D>::new(KernelKind::WendlandC4, 1.6 * dx).unwrap();
+    let mut model = FluidModel {
+        kernel,
+        domain,
+        mass: (0..q.len()).map(|i| 1.0 + 0.1 * (i % 3) as f64).collect(),
+        n_mobile,
+        volume: vec![dx.powi(D as i32); n_mobile],
+        rho0: vec![1.0; n_mobile],
+        planar_walls: walls,
+    };
+    let nl = NeighborList::build(&q, n_mobile, &model.domain, kernel.radius() * 1.2).unwrap();
+    let mut rho = vec![0.0; n_mobile];
+    model.density(&q, &nl, &mut rho);
+    model.rho0 = rho.iter().map(|r| r * 1.05).collect();
+    let owner: Vec<u32> = (0..n_mobile)
+        .flat_map(|i| std::iter::repeat_n(i as u32, nl.range(i).len()))
+        .collect();
+    let mut geom = Geometry::<D>::default();
+    model.geometry(&q, &nl, &owner, &mut geom);
+    let lambda: Vec<f64> = (0..n_mobile).map(|i| 1.0 + (i as f64 * 0.7).sin()).collect();
+    let mut gt = vec![Vector::<D>::zeros(); n_mobile];
+    model.gradient_transpose(&nl, &geom, &lambda, &mut gt);
+    let h = 1e-6;
+    let mut worst = 0.0f64;
+    let scale = gt.iter().map(|v| v.norm()).fold(0.0, f64::max);
+    for k in 0..n_mobile {
+        for a in 0..D {
+            let mut qp = q.clone();
+            let mut qm = q.clone();
+            qp[k][a] += h;
+            qm[k][a] -= h;
+            let fd = (lagrange_term(&model, &qp, &lambda) - lagrange_term(&model, &qm, &lambda))
+                / (2.0 * h);
+            worst = worst.max((fd - gt[k][a]).abs());
+        }
+    }
+    assert!(worst < 1e-6 * scale, "Gᵀλ vs finite differences: {worst:e} (scale {scale:e})");
+    // G v is the transpose: vᵀ(Gᵀλ) = λᵀ(G v).
+    let v: Vec<Vector<D>> = (0..n_mobile)
+        .map(|i| Vector::<D>::from_fn(|a, _| ((i * 3 + a) as f64 * 0.37).cos()))
+        .collect();
+    let mut gv = vec![0.0; n_mobile];
+    model.gradient_times(&nl, &geom, &v, &mut gv);
+    let lhs: f64 = v.iter().zip(&gt).map(|(a, b)| a.dot(b)).sum();
+    let rhs: f64 = lambda.iter().zip(&gv).map(|(a, b)| a * b).sum();
+    assert!((lhs - rhs).abs() < 1e-10 * lhs.abs().max(1.0), "{lhs} vs {rhs}");
+}
+
+#[test]
+fn constraint_jacobian_matches_finite_differences_2d() {
+    jacobian_check::<2>(Vec::new(), [true, false]);
+    let wall = PlanarWall {
+        axis: 1,
+        position: -0.05,
+        side: -1.0,
+        layers: 2,
+        spacing: 0.1,
+        mass: 1.0,
+    };
+    jacobian_check::<2>(vec![wall], [true, false]);
+}
+
+#[test]
+fn constraint_jacobian_matches_finite_differences_3d() {
+    let wall = PlanarWall {
+        axis: 1,
+        position: -0.05,
+        side: -1.0,
+        layers: 2,
+        spacing: 0.1,
+        mass: 1.0,
+    };
+    jacobian_check::<3>(vec![wall], [true, false, true]);
+}
+
+fn standing_wave_sim<const D: usize>(
+    scene: &StandingWave,
+    dt: f64,
+    planar: bool,
+) -> Simulation<D> {
+    let (mut input, domain) = scene.build::<D>().unwrap();
+    let mut walls = Vec::new();
+    if planar {
+        let keep: Vec<usize> = (0..input.kinds.len())
+            .filter(|&i| input.kinds[i] == Kind::Fluid)
+            .collect();
+        input.positions = keep.iter().map(|&i| input.positions[i]).collect();
+        input.velocities = keep.iter().map(|&i| input.velocities[i]).collect();
+        input.masses = keep.iter().map(|&i| input.masses[i]).collect();
+        input.kinds = vec![Kind::Fluid; keep.len()];
+        walls.push((1, -scene.depth, -1, scene.wall_layers));
+    }
+    let mut cfg = Config::<D>::new(scene.spacing, dt);
+    cfg.gravity[1] = -9.81;
+    cfg.threads = 2;
+    Simulation::with_planar_walls(input, domain, cfg, walls).unwrap()
+}
+
+#[test]
+fn coarse_standing_wave_energy_is_bounded_without_drift() {
+    let scene = StandingWave {
+        spacing: 0.1,
+        wall_layers: 3,
+        ..Default::default()
+    };
+    let mut sim = standing_wave_sim::<2>(&scene, 4e-3, true);
+    // About 3.5 periods (T ≈ 1.13 s).
+    sim.advance(1000).unwrap();
+    let h = sim.history();
+    let e0 = h[0].e_total;
+    let wave = 1000.0 * 9.81 * 0.1 * 0.1 * 2.0 / 4.0;
+    let err: Vec<f64> = h.iter().map(|d| (d.e_total - e0) / wave).collect();
+    let max = err.iter().map(|e| e.abs()).fold(0.0, f64::max);
+    assert!(max < 5e-3, "energy error {max} of the wave energy");
+    let half = err.len() / 2;
+    let mean1: f64 = err[..half].iter().sum::<f64>() / half as f64;
+    let mean2: f64 = err[half..].iter().sum::<f64>() / (err.len() - half) as f64;
+    assert!((mean2 - mean1).abs() < 0.5 * max, "drift: {mean1} -> {mean2}");
+    // Planar walls: horizontal momentum is an exact symmetry.
+    assert!(h.iter().all(|d| d.momentum[0].abs() < 1e-9), "x momentum");
+    assert!(h.iter().all(|d| d.residual_max <= 1e-10));
+    let newton_max = h.iter().map(|d| d.newton_iterations).max().unwrap();
+    assert!(newton_max <= 25, "Newton iterations {newton_max}");
+}
+
+#[test]
+fn still_tank_stays_at_rest_with_pressure_balancing_gravity() {
+    // The still tank is an exact equilibrium: the constraint forces Gᵀλ balance gravity
+    // particle by particle, so nothing moves. (Pointwise λ carries a row-alternating
+    // component on the initial square lattice, a near-null mode of Gᵀ that exerts no
+    // force; see the README. The mean over each pair of adjacent rows is hydrostatic in
+    // the interior.)
+    for planar in [true, false] {
+        let scene = StandingWave {
+            spacing: 0.05,
+            amplitude: 0.0,
+            depth: 0.5,
+            wavelength: 0.5,
+            wall_layers: 3,
+            ..Default::default()
+        };
+        let mut sim = standing_wave_sim::<2>(&scene, 2e-3, planar);
+        sim.advance(50).unwrap();
+        let vmax = sim.momenta_internal().iter().map(|v| v.norm()).fold(0.0, f64::max);
+        assert!(vmax < 1e-9, "still tank moves: {vmax} (planar={planar})");
+        let h = sim.history();
+        assert!(h.iter().all(|d| d.residual_max <= 1e-10));
+        // Pair-of-rows means in the interior against ρ g depth.
+        let q = sim.positions_internal();
+        let p = sim.pressure_internal();
+        let dx = scene.spacing;
+        let rows = (scene.depth / dx).round() as usize;
+        let mut row_mean = vec![0.0; rows];
+        let mut row_n = vec![0.0; rows];
+        for i in 0..sim.n_fluid() {
+            let r = ((q[i][1] + scene.depth) / dx).floor() as usize;
+            row_mean[r] += p[i];
+            row_n[r] += 1.0;
+        }
+        let rho_g_h = 1000.0 * 9.81 * scene.depth;
+        for r in (0..rows - 4).step_by(2) {
+            let mean = 0.5 * (row_mean[r] / row_n[r] + row_mean[r + 1] / row_n[r + 1]);
+            let depth = scene.depth - (r as f64 + 1.0) * dx;
+            let exact = 1000.0 * 9.81 * depth;
+            assert!(
+                (mean - exact).abs() < 0.06 * rho_g_h,
+                "rows {r},{}: {mean} vs {exact} (planar={planar})",
+                r + 1
+            );
+        }
+    }
+}
+
+#[test]
+fn three_dimensional_slab_runs_on_the_same_code_path() {
+    let scene = StandingWave {
+        spacing: 0.1,
+        slab_layers: 7,
+        ..Default::default()
+    };
+    let mut sim = standing_wave_sim::<3>(&scene, 4e-3, true);
+    sim.advance(25).unwrap();
+    let h = sim.history();
+    assert!(h.iter().all(|d| d.residual_max <= 1e-10));
+    assert!(h.iter().all(|d| d.momentum[0].abs() < 1e-9 && d.momentum[2].abs() < 1e-9));
+    let e0 = h[0].e_total;
+    let wave = 1000.0 * 9.81 * 0.01 * 2.0 / 4.0 * 0.7;
+    let max = h.iter().map(|d| (d.e_total - e0).abs() / wave).fold(0.0, f64::max);
+    assert!(max < 5e-3, "3D energy error {max}");
+}
+
+#[test]
+fn newton_failure_names_the_step_and_keeps_the_last_good_state() {
+    let scene = StandingWave {
+        spacing: 0.1,
+        ..Default::default()
+    };
+    let (input, domain) = scene.build::<2>().unwrap();
+    let mut cfg = Config::<2>::new(0.1, 4e-3);
+    cfg.gravity[1] = -9.81;
+    cfg.max_newton = 1;
+    cfg.tolerance = 1e-14;
+    let mut sim = Simulation::new(input, domain, cfg).unwrap();
+    let before = sim.positions();
+    let err = sim.advance(5).unwrap_err();
+    match err {
+        HpmError::NewtonNotConverged {
+            step, iterations, ..
+        } => {
+            assert_eq!(step, sim.step_count());
+            assert!(iterations >= 1);
+        }
+        other => panic!("unexpected error {other:?}"),
+    }
+    if sim.step_count() == 0 {
+        assert_eq!(before, sim.positions());
+    }
+    assert!(err_message_mentions_step(&sim));
+}
+
+fn err_message_mentions_step(sim: &Simulation<2>) -> bool {
+    let e = HpmError::NewtonNotConverged {
+        step: sim.step_count(),
+        residual: 1.0,
+        iterations: 3,
+        tolerance: 1e-10,
+    };
+    e.to_string().contains(&format!("step {}", sim.step_count()))
+}
+
+#[test]
+fn bad_input_is_rejected_with_named_errors() {
+    let ok = || spinning_drop(3, 0.1);
+    let cfg = || Config::<2>::new(0.1, 1e-3);
+    let is_invalid = |r: hpm_core::Result<Simulation<2>>, what: &str| match r {
+        Err(HpmError::InvalidInput(m)) => assert!(m.contains(what), "{m:?} lacks {what:?}"),
+        Err(e) => panic!("wrong error {e:?}"),
+        Ok(_) => panic!("accepted bad input ({what})"),
+    };
+    let mut a = ok();
+    a.positions[2][0] = f64::NAN;
+    is_invalid(Simulation::new(a, Domain::open(), cfg()), "not finite");
+    let mut a = ok();
+    a.masses[1] = 0.0;
+    is_invalid(Simulation::new(a, Domain::open(), cfg()), "mass");
+    let mut a = ok();
+    a.positions[1] = a.positions[0];
+    is_invalid(Simulation::new(a, Domain::open(), cfg()), "coincide");
+    let mut c = cfg();
+    c.dt = -1.0;
+    is_invalid(Simulation::new(ok(), Domain::open(), c), "dt");
+    let mut c = cfg();
+    c.support = 0.5;
+    is_invalid(Simulation::new(ok(), Domain::open(), c), "support");
+    let mut a = ok();
+    a.kinds = vec![Kind::Wall; a.kinds.len()];
+    is_invalid(Simulation::new(a, Domain::open(), cfg()), "no fluid");
+    let boxed = Domain::new(
+        Vector::<2>::new(-0.2, -0.2),
+        Vector::<2>::new(0.2, 0.2),
+        [true, false],
+    )
+    .unwrap();
+    let mut c = cfg();
+    c.support = 1.2;
+    is_invalid(Simulation::new(ok(), boxed, c), "outside the periodic box");
+    let mut a = ok();
+    a.masses.pop();
+    is_invalid(Simulation::new(a, Domain::open(), cfg()), "disagree");
+}
