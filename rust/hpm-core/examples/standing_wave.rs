@@ -10,7 +10,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let support: f64 = args.get(4).map(|s| s.parse()).transpose()?.unwrap_or(2.5);
     let kernel = KernelKind::parse(args.get(5).map(|s| s.as_str()).unwrap_or("wendland_c2"))?;
     let planar = args.get(6).map(|s| s == "planar").unwrap_or(true);
-    let solver = hpm_core::LinearSolverKind::parse(args.get(7).map(|s| s.as_str()).unwrap_or("cholesky"))?;
+    let solver =
+        hpm_core::LinearSolverKind::parse(args.get(7).map(|s| s.as_str()).unwrap_or("cholesky"))?;
     let scene = StandingWave {
         spacing: dx,
         wall_layers: support.ceil() as usize,
@@ -19,7 +20,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let (mut input, domain) = scene.build::<2>()?;
     let mut walls = Vec::new();
     if planar {
-        let keep: Vec<usize> = (0..input.kinds.len()).filter(|&i| input.kinds[i] == hpm_core::Kind::Fluid).collect();
+        let keep: Vec<usize> = (0..input.kinds.len())
+            .filter(|&i| input.kinds[i] == hpm_core::Kind::Fluid)
+            .collect();
         input.positions = keep.iter().map(|&i| input.positions[i]).collect();
         input.velocities = keep.iter().map(|&i| input.velocities[i]).collect();
         input.masses = keep.iter().map(|&i| input.masses[i]).collect();
@@ -31,12 +34,23 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     cfg.support = support;
     cfg.kernel = kernel;
     cfg.linear_solver = solver;
-    if let Ok(v) = std::env::var("HPM_REFACTOR_NEWTON") { cfg.refactor_newton = v.parse()?; }
-    if let Ok(v) = std::env::var("HPM_REFACTOR_CG") { cfg.refactor_cg = v.parse()?; }
-    if let Ok(v) = std::env::var("HPM_SKIN") { cfg.skin = v.parse()?; }
+    if let Ok(v) = std::env::var("HPM_REFACTOR_NEWTON") {
+        cfg.refactor_newton = v.parse()?;
+    }
+    if let Ok(v) = std::env::var("HPM_REFACTOR_CG") {
+        cfg.refactor_cg = v.parse()?;
+    }
+    if let Ok(v) = std::env::var("HPM_SKIN") {
+        cfg.skin = v.parse()?;
+    }
     let t0 = std::time::Instant::now();
     let mut sim = Simulation::with_planar_walls(input, domain, cfg, walls)?;
-    println!("particles {} fluid {} matrix {:?}", sim.n_particles(), sim.n_fluid(), sim.matrix_stats());
+    println!(
+        "particles {} fluid {} matrix {:?}",
+        sim.n_particles(),
+        sim.n_fluid(),
+        sim.matrix_stats()
+    );
     let steps = (t_end / dt).round() as u64;
     let e0 = sim.history()[0].e_total;
     let wave_energy = 1000.0 * 9.81 * 0.01 * 2.0 / 4.0;
@@ -44,7 +58,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         sim.step_once()?;
         if std::env::var("HPM_TRACE").is_ok() {
             let d = sim.history().last().unwrap();
-            println!("step {} newton {} solver {} res {:.2e} rebuilt {} fact {}", d.step, d.newton_iterations, d.solver_iterations, d.residual_max, d.rebuilt, sim.factorizations());
+            println!(
+                "step {} newton {} solver {} res {:.2e} rebuilt {} fact {}",
+                d.step,
+                d.newton_iterations,
+                d.solver_iterations,
+                d.residual_max,
+                d.rebuilt,
+                sim.factorizations()
+            );
         }
         if (s + 1) % (steps / 20).max(1) == 0 {
             let d = sim.history().last().unwrap();
@@ -59,6 +81,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             );
         }
     }
-    println!("wall {:.2}s factorizations {} timers {:?}", t0.elapsed().as_secs_f64(), sim.factorizations(), sim.timers());
+    println!(
+        "wall {:.2}s factorizations {} timers {:?}",
+        t0.elapsed().as_secs_f64(),
+        sim.factorizations(),
+        sim.timers()
+    );
     Ok(())
 }

@@ -94,6 +94,8 @@ mod tests {
         assert!((w[0] + 0.75).abs() < 1e-12 && w[1] == 5.0);
         let w = d.wrap(Vector::<2>::new(-1e-18, 0.0));
         assert!(d.contains_periodic(&w));
-        assert!(Domain::<2>::new(Vector::<2>::zeros(), Vector::<2>::zeros(), [true, false]).is_err());
+        assert!(
+            Domain::<2>::new(Vector::<2>::zeros(), Vector::<2>::zeros(), [true, false]).is_err()
+        );
     }
 }

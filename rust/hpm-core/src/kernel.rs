@@ -192,7 +192,10 @@ mod tests {
                 let eps = 1e-6;
                 let fd = (k.value(r + eps) - k.value(r - eps)) / (2.0 * eps);
                 let scale = k.value(0.0);
-                assert!((fd - k.derivative(r)).abs() < 1e-6 * scale, "{kind:?} r={r}");
+                assert!(
+                    (fd - k.derivative(r)).abs() < 1e-6 * scale,
+                    "{kind:?} r={r}"
+                );
                 assert!(k.derivative(r) <= 0.0, "{kind:?} must decrease");
             }
         }

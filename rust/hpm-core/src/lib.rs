@@ -5,6 +5,9 @@
 //! with Newton–Raphson on sparse faer factorisations. One code path for 2D and 3D
 //! (const generic `D`).
 
+// Index loops over several parallel particle arrays read best as they are.
+#![allow(clippy::needless_range_loop)]
+
 pub mod diagnostics;
 pub mod domain;
 pub mod error;

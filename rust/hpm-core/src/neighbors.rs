@@ -226,7 +226,9 @@ mod tests {
     fn pseudo_random(n: usize, seed: u64) -> impl Iterator<Item = f64> {
         let mut s = seed;
         (0..n).map(move |_| {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             (s >> 11) as f64 / (1u64 << 53) as f64
         })
     }
@@ -256,7 +258,11 @@ mod tests {
                 )
             })
             .collect();
-        for periodic in [[true, true, true], [true, false, true], [false, false, false]] {
+        for periodic in [
+            [true, true, true],
+            [true, false, true],
+            [false, false, false],
+        ] {
             let dom3 =
                 Domain::<3>::new(Vector::<3>::zeros(), Vector::<3>::repeat(1.0), periodic).unwrap();
             // 0.4 gives 2 cells per periodic axis: exercises the single-cell fallback.
@@ -272,8 +278,8 @@ mod tests {
     #[test]
     fn rejects_box_too_small_for_radius() {
         let q = vec![Vector::<2>::zeros()];
-        let dom = Domain::<2>::new(Vector::<2>::zeros(), Vector::<2>::repeat(1.0), [true, true])
-            .unwrap();
+        let dom =
+            Domain::<2>::new(Vector::<2>::zeros(), Vector::<2>::repeat(1.0), [true, true]).unwrap();
         assert!(NeighborList::build(&q, 1, &dom, 0.6).is_err());
     }
 }

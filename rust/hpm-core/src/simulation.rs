@@ -117,10 +117,16 @@ impl<const D: usize> Config<D> {
 
     fn validate(&self) -> Result<()> {
         if !(self.dt.is_finite() && self.dt > 0.0) {
-            return invalid(format!("time step dt must be positive and finite, got {}", self.dt));
+            return invalid(format!(
+                "time step dt must be positive and finite, got {}",
+                self.dt
+            ));
         }
         if !(self.spacing.is_finite() && self.spacing > 0.0) {
-            return invalid(format!("spacing must be positive and finite, got {}", self.spacing));
+            return invalid(format!(
+                "spacing must be positive and finite, got {}",
+                self.spacing
+            ));
         }
         if !(self.support.is_finite() && self.support >= 1.0) {
             return invalid(format!(
@@ -129,19 +135,31 @@ impl<const D: usize> Config<D> {
             ));
         }
         if self.support > 20.0 {
-            return invalid(format!("kernel support of {} spacings is absurdly large", self.support));
+            return invalid(format!(
+                "kernel support of {} spacings is absurdly large",
+                self.support
+            ));
         }
         if !self.gravity.iter().all(|g| g.is_finite()) {
             return invalid("gravity must be finite");
         }
         if !(self.tolerance.is_finite() && self.tolerance > 0.0 && self.tolerance < 1.0) {
-            return invalid(format!("Newton tolerance must lie in (0, 1), got {}", self.tolerance));
+            return invalid(format!(
+                "Newton tolerance must lie in (0, 1), got {}",
+                self.tolerance
+            ));
         }
         if self.max_newton == 0 || self.max_newton > 10_000 {
-            return invalid(format!("max_newton must lie in 1..=10000, got {}", self.max_newton));
+            return invalid(format!(
+                "max_newton must lie in 1..=10000, got {}",
+                self.max_newton
+            ));
         }
         if !(self.skin.is_finite() && (0.0..=2.0).contains(&self.skin)) {
-            return invalid(format!("skin must lie in [0, 2] support radii, got {}", self.skin));
+            return invalid(format!(
+                "skin must lie in [0, 2] support radii, got {}",
+                self.skin
+            ));
         }
         for (name, v) in [
             ("projection_tolerance", self.projection_tolerance),
@@ -334,7 +352,10 @@ impl<const D: usize> Simulation<D> {
         }
         order.extend((0..n).filter(|&i| input.kinds[i] == Kind::Wall));
         let mut q: Vec<Vector<D>> = order.iter().map(|&i| input.positions[i]).collect();
-        let vel: Vec<Vector<D>> = order[..n_mobile].iter().map(|&i| input.velocities[i]).collect();
+        let vel: Vec<Vector<D>> = order[..n_mobile]
+            .iter()
+            .map(|&i| input.velocities[i])
+            .collect();
         let mass: Vec<f64> = order.iter().map(|&i| input.masses[i]).collect();
         check_finite(&q, "positions", &order)?;
         check_finite(&vel, "velocities", &order)?;
@@ -382,7 +403,9 @@ impl<const D: usize> Simulation<D> {
         let mut planar_walls = Vec::new();
         for (axis, position, side, layers) in walls {
             if axis >= D {
-                return invalid(format!("planar wall axis {axis} out of range for {D} dimensions"));
+                return invalid(format!(
+                    "planar wall axis {axis} out of range for {D} dimensions"
+                ));
             }
             if domain.periodic[axis] {
                 return invalid(format!("planar wall normal to periodic axis {axis}"));
@@ -416,7 +439,9 @@ impl<const D: usize> Simulation<D> {
         }
         let kernel = Kernel::<D>::new(config.kernel, config.support * config.spacing)?;
         let threads = if config.threads == 0 {
-            std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)
+            std::thread::available_parallelism()
+                .map(|n| n.get())
+                .unwrap_or(1)
         } else {
             config.threads
         };
@@ -515,7 +540,8 @@ impl<const D: usize> Simulation<D> {
             }
         }
         let mut geom = std::mem::take(&mut self.geom);
-        self.model.geometry(&self.q, &self.nl, &self.slot_owner, &mut geom);
+        self.model
+            .geometry(&self.q, &self.nl, &self.slot_owner, &mut geom);
         self.geom = geom;
         self.ensure_preconditioner(false)?;
         // Put the initial momenta on the tangent space (RATTLE's phase space T*M) …
@@ -529,7 +555,8 @@ impl<const D: usize> Simulation<D> {
             let mut mu = vec![0.0; nm];
             self.projection_solve(false, &b, &mut mu)?;
             let mut f = vec![Vector::<D>::zeros(); nm];
-            self.model.gradient_transpose(&self.nl, &self.geom, &mu, &mut f);
+            self.model
+                .gradient_transpose(&self.nl, &self.geom, &mu, &mut f);
             for i in 0..nm {
                 self.p[i] -= f[i];
             }
@@ -572,7 +599,8 @@ impl<const D: usize> Simulation<D> {
             self.slot_owner.extend(std::iter::repeat_n(i as u32, len));
         }
         self.q_at_build.clear();
-        self.q_at_build.extend_from_slice(&self.q[..self.model.n_mobile]);
+        self.q_at_build
+            .extend_from_slice(&self.q[..self.model.n_mobile]);
         self.timers.neighbor_search += t0.elapsed().as_secs_f64();
         self.rebuilds += 1;
         Ok(())
@@ -584,7 +612,9 @@ impl<const D: usize> Simulation<D> {
         match self.config.linear_solver {
             LinearSolverKind::Cg => {
                 if !matches!(self.precond, Precond::Jacobi { .. }) {
-                    self.precond = Precond::Jacobi { inv_diag: Vec::new() };
+                    self.precond = Precond::Jacobi {
+                        inv_diag: Vec::new(),
+                    };
                 }
                 self.refactor_due = false;
                 Ok(())
@@ -601,8 +631,12 @@ impl<const D: usize> Simulation<D> {
                     let len = matrix.col_ptr[c + 1] - matrix.col_ptr[c];
                     entry_col.extend(std::iter::repeat_n(c as u32, len));
                 }
-                let mut chol = Cholesky::analyse(&matrix, Par::Seq)
-                    .map_err(|reason| HpmError::LinearSolver { step: self.step + 1, reason })?;
+                let mut chol = Cholesky::analyse(&matrix, Par::Seq).map_err(|reason| {
+                    HpmError::LinearSolver {
+                        step: self.step + 1,
+                        reason,
+                    }
+                })?;
                 self.timers.symbolic_analysis += t0.elapsed().as_secs_f64();
                 timed(&mut self.timers.assembly, || {
                     assemble_newton_matrix(
@@ -617,7 +651,10 @@ impl<const D: usize> Simulation<D> {
                 let t0 = Instant::now();
                 let res = chol.factor(&matrix);
                 self.timers.factorization += t0.elapsed().as_secs_f64();
-                res.map_err(|reason| HpmError::LinearSolver { step: self.step + 1, reason })?;
+                res.map_err(|reason| HpmError::LinearSolver {
+                    step: self.step + 1,
+                    reason,
+                })?;
                 self.factorizations += 1;
                 self.precond = Precond::Cholesky {
                     chol: Box::new(chol),
@@ -682,7 +719,10 @@ impl<const D: usize> Simulation<D> {
         self.timers.solves += t0.elapsed().as_secs_f64();
         result
             .map(|it| it as u32)
-            .map_err(|reason| HpmError::LinearSolver { step: self.step + 1, reason })
+            .map_err(|reason| HpmError::LinearSolver {
+                step: self.step + 1,
+                reason,
+            })
     }
 
     fn projection_solve(&mut self, use_new: bool, b: &[f64], x: &mut [f64]) -> Result<u32> {
@@ -757,7 +797,13 @@ impl<const D: usize> Simulation<D> {
         s.p_new.resize(nm, Vector::<D>::zeros());
         s.force.resize(nm, Vector::<D>::zeros());
         s.velocity.resize(nm, Vector::<D>::zeros());
-        for v in [&mut s.rho, &mut s.rhs, &mut s.delta, &mut s.lambda, &mut s.mu] {
+        for v in [
+            &mut s.rho,
+            &mut s.rhs,
+            &mut s.delta,
+            &mut s.lambda,
+            &mut s.mu,
+        ] {
             v.resize(nm, 0.0);
         }
     }
@@ -791,7 +837,8 @@ impl<const D: usize> Simulation<D> {
             self.rebuild_neighbors()?;
             let mut geom = std::mem::take(&mut self.geom);
             timed(&mut self.timers.geometry, || {
-                self.model.geometry(&self.q, &self.nl, &self.slot_owner, &mut geom)
+                self.model
+                    .geometry(&self.q, &self.nl, &self.slot_owner, &mut geom)
             });
             self.geom = geom;
             rebuilt = true;
@@ -804,7 +851,8 @@ impl<const D: usize> Simulation<D> {
         let (newton_iterations, mut solver_iterations, sweeps) = match result {
             Ok(v) => v,
             Err(HpmError::NewtonNotConverged { .. })
-                if attempt == 0 && matches!(self.precond, Precond::Cholesky { age, .. } if age > 0) =>
+                if attempt == 0
+                    && matches!(self.precond, Precond::Cholesky { age, .. } if age > 0) =>
             {
                 // A stale factor may be the cause: refactorise at qⁿ and try once more.
                 self.scratch.lambda = lambda;
@@ -839,8 +887,12 @@ impl<const D: usize> Simulation<D> {
         // 4. Geometry at q^{n+1}, then the momentum projection for λ^{n+1}.
         let mut geom_new = std::mem::take(&mut self.geom_new);
         timed(&mut self.timers.geometry, || {
-            self.model
-                .geometry(&self.scratch.q_new, &self.nl, &self.slot_owner, &mut geom_new)
+            self.model.geometry(
+                &self.scratch.q_new,
+                &self.nl,
+                &self.slot_owner,
+                &mut geom_new,
+            )
         });
         self.geom_new = geom_new;
         let mut mu = std::mem::take(&mut self.scratch.mu);
@@ -910,8 +962,14 @@ impl<const D: usize> Simulation<D> {
                 *pn = kick(&s.p_half[i], mass[i]) - s.force[i] * (0.5 * dt);
             });
         });
-        let finite = self.scratch.p_new.iter().all(|p| p.iter().all(|c| c.is_finite()))
-            && self.scratch.q_new[..nm].iter().all(|q| q.iter().all(|c| c.is_finite()));
+        let finite = self
+            .scratch
+            .p_new
+            .iter()
+            .all(|p| p.iter().all(|c| c.is_finite()))
+            && self.scratch.q_new[..nm]
+                .iter()
+                .all(|q| q.iter().all(|c| c.is_finite()));
         if !finite {
             self.scratch.lambda = lambda;
             self.scratch.mu = mu;
@@ -983,9 +1041,12 @@ impl<const D: usize> Simulation<D> {
                         self.model
                             .gradient_transpose(&self.nl, &self.geom, lambda, &mut s.force);
                         let mass = &self.model.mass;
-                        s.q_new[..nm].par_iter_mut().enumerate().for_each(|(i, qn)| {
-                            *qn = s.q_star[i] - s.force[i] * (0.5 * dt * dt / mass[i]);
-                        });
+                        s.q_new[..nm]
+                            .par_iter_mut()
+                            .enumerate()
+                            .for_each(|(i, qn)| {
+                                *qn = s.q_star[i] - s.force[i] * (0.5 * dt * dt / mass[i]);
+                            });
                     });
                     s.q_new[nm..].copy_from_slice(&self.q[nm..]);
                     timed(&mut self.timers.newton_density, || {
@@ -1214,8 +1275,9 @@ impl<const D: usize> Simulation<D> {
 
     /// Velocities in the user's order (walls zero).
     pub fn velocities(&self) -> Vec<Vector<D>> {
-        let v: Vec<Vector<D>> =
-            (0..self.model.n_mobile).map(|i| self.p[i] / self.model.mass[i]).collect();
+        let v: Vec<Vector<D>> = (0..self.model.n_mobile)
+            .map(|i| self.p[i] / self.model.mass[i])
+            .collect();
         self.gather_user(&v, Vector::<D>::zeros())
     }
 
@@ -1247,7 +1309,11 @@ impl<const D: usize> Simulation<D> {
 }
 
 /// `(max |g_i|/V_i, rms g_i/V_i, active count)` over the active constraints.
-fn rho_residual<const D: usize>(model: &FluidModel<D>, rho: &[f64], active: &[bool]) -> (f64, f64, u32) {
+fn rho_residual<const D: usize>(
+    model: &FluidModel<D>,
+    rho: &[f64],
+    active: &[bool],
+) -> (f64, f64, u32) {
     let mut mx = 0.0f64;
     let mut ss = 0.0;
     let mut n = 0u32;

@@ -39,8 +39,13 @@ impl SymmetricMatrix {
     }
 
     fn faer_ref(&self) -> SparseColMatRef<'_, usize, f64> {
-        let sym =
-            SymbolicSparseColMatRef::new_checked(self.n, self.n, &self.col_ptr, None, &self.row_idx);
+        let sym = SymbolicSparseColMatRef::new_checked(
+            self.n,
+            self.n,
+            &self.col_ptr,
+            None,
+            &self.row_idx,
+        );
         SparseColMatRef::new(sym, &self.values)
     }
 
@@ -146,7 +151,9 @@ impl Cholesky {
                 MemStack::new(&mut self.factor_mem),
                 Default::default(),
             )
-            .map_err(|e| format!("Cholesky factorisation failed ({e:?}): matrix not positive definite"))?;
+            .map_err(|e| {
+                format!("Cholesky factorisation failed ({e:?}): matrix not positive definite")
+            })?;
         self.factored = true;
         Ok(())
     }
@@ -236,7 +243,9 @@ impl Pcg {
                 .for_each(|(r, ap)| *r -= alpha * ap);
             let rnorm = dot(&self.r, &self.r).sqrt();
             if !rnorm.is_finite() {
-                return Err(format!("CG produced a non-finite residual at iteration {it}"));
+                return Err(format!(
+                    "CG produced a non-finite residual at iteration {it}"
+                ));
             }
             if rnorm <= target {
                 return Ok(it);
@@ -292,7 +301,11 @@ mod tests {
         chol.factor(&a).unwrap();
         let mut x = b.clone();
         chol.solve_in_place(&mut x);
-        let err = x.iter().zip(&x_true).map(|(u, v)| (u - v).abs()).fold(0.0, f64::max);
+        let err = x
+            .iter()
+            .zip(&x_true)
+            .map(|(u, v)| (u - v).abs())
+            .fold(0.0, f64::max);
         assert!(err < 1e-12, "cholesky error {err}");
         let mut cg = Pcg::default();
         let mut y = vec![0.0; 200];
@@ -300,7 +313,12 @@ mod tests {
         let it = cg
             .solve(
                 |x, y| a.mul(x, y),
-                |r, z| z.iter_mut().zip(r).zip(&diag).for_each(|((z, r), d)| *z = r / d),
+                |r, z| {
+                    z.iter_mut()
+                        .zip(r)
+                        .zip(&diag)
+                        .for_each(|((z, r), d)| *z = r / d)
+                },
                 &b,
                 &mut y,
                 1e-12,
@@ -308,7 +326,11 @@ mod tests {
             )
             .unwrap();
         assert!(it > 0);
-        let err = y.iter().zip(&x_true).map(|(u, v)| (u - v).abs()).fold(0.0, f64::max);
+        let err = y
+            .iter()
+            .zip(&x_true)
+            .map(|(u, v)| (u - v).abs())
+            .fold(0.0, f64::max);
         assert!(err < 1e-9, "cg error {err}");
     }
 

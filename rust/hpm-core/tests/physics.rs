@@ -58,8 +58,15 @@ fn free_drop_conserves_momentum_and_angular_momentum_to_round_off() {
         a.angular_momentum[2],
         b.angular_momentum[2]
     );
-    let emax = h.iter().map(|d| (d.e_total - a.e_total).abs()).fold(0.0, f64::max);
-    assert!(emax < 1e-4 * a.e_kinetic, "energy error {emax} of {}", a.e_kinetic);
+    let emax = h
+        .iter()
+        .map(|d| (d.e_total - a.e_total).abs())
+        .fold(0.0, f64::max);
+    assert!(
+        emax < 1e-4 * a.e_kinetic,
+        "energy error {emax} of {}",
+        a.e_kinetic
+    );
     assert!(h.iter().all(|d| d.residual_max <= 1e-10));
 }
 
@@ -79,11 +86,17 @@ fn jacobian_check<const D: usize>(walls: Vec<PlanarWall>, periodic: [bool; D]) {
     let mut q = Vec::new();
     let mut seed = 12345u64;
     let mut rnd = || {
-        seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
         ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
     };
     let n_side = 6;
-    let total = if D == 2 { n_side * n_side } else { n_side * n_side * 4 };
+    let total = if D == 2 {
+        n_side * n_side
+    } else {
+        n_side * n_side * 4
+    };
     for k in 0..total {
         let mut x = Vector::<D>::zeros();
         x[0] = (k % n_side) as f64 * dx + 0.3 * dx * rnd();
@@ -128,7 +141,9 @@ fn jacobian_check<const D: usize>(walls: Vec<PlanarWall>, periodic: [bool; D]) {
         .collect();
     let mut geom = Geometry::<D>::default();
     model.geometry(&q, &nl, &owner, &mut geom);
-    let lambda: Vec<f64> = (0..n_mobile).map(|i| 1.0 + (i as f64 * 0.7).sin()).collect();
+    let lambda: Vec<f64> = (0..n_mobile)
+        .map(|i| 1.0 + (i as f64 * 0.7).sin())
+        .collect();
     let mut gt = vec![Vector::<D>::zeros(); n_mobile];
     model.gradient_transpose(&nl, &geom, &lambda, &mut gt);
     let h = 1e-6;
@@ -145,7 +160,10 @@ fn jacobian_check<const D: usize>(walls: Vec<PlanarWall>, periodic: [bool; D]) {
             worst = worst.max((fd - gt[k][a]).abs());
         }
     }
-    assert!(worst < 1e-6 * scale, "Gᵀλ vs finite differences: {worst:e} (scale {scale:e})");
+    assert!(
+        worst < 1e-6 * scale,
+        "Gᵀλ vs finite differences: {worst:e} (scale {scale:e})"
+    );
     // G v is the transpose: vᵀ(Gᵀλ) = λᵀ(G v).
     let v: Vec<Vector<D>> = (0..n_mobile)
         .map(|i| Vector::<D>::from_fn(|a, _| ((i * 3 + a) as f64 * 0.37).cos()))
@@ -154,7 +172,10 @@ fn jacobian_check<const D: usize>(walls: Vec<PlanarWall>, periodic: [bool; D]) {
     model.gradient_times(&nl, &geom, &v, &mut gv);
     let lhs: f64 = v.iter().zip(&gt).map(|(a, b)| a.dot(b)).sum();
     let rhs: f64 = lambda.iter().zip(&gv).map(|(a, b)| a * b).sum();
-    assert!((lhs - rhs).abs() < 1e-10 * lhs.abs().max(1.0), "{lhs} vs {rhs}");
+    assert!(
+        (lhs - rhs).abs() < 1e-10 * lhs.abs().max(1.0),
+        "{lhs} vs {rhs}"
+    );
 }
 
 #[test]
@@ -184,11 +205,7 @@ fn constraint_jacobian_matches_finite_differences_3d() {
     jacobian_check::<3>(vec![wall], [true, false, true]);
 }
 
-fn standing_wave_sim<const D: usize>(
-    scene: &StandingWave,
-    dt: f64,
-    planar: bool,
-) -> Simulation<D> {
+fn standing_wave_sim<const D: usize>(scene: &StandingWave, dt: f64, planar: bool) -> Simulation<D> {
     let (mut input, domain) = scene.build::<D>().unwrap();
     let mut walls = Vec::new();
     if planar {
@@ -226,7 +243,10 @@ fn coarse_standing_wave_energy_is_bounded_without_drift() {
     let half = err.len() / 2;
     let mean1: f64 = err[..half].iter().sum::<f64>() / half as f64;
     let mean2: f64 = err[half..].iter().sum::<f64>() / (err.len() - half) as f64;
-    assert!((mean2 - mean1).abs() < 0.5 * max, "drift: {mean1} -> {mean2}");
+    assert!(
+        (mean2 - mean1).abs() < 0.5 * max,
+        "drift: {mean1} -> {mean2}"
+    );
     // Planar walls: horizontal momentum is an exact symmetry.
     assert!(h.iter().all(|d| d.momentum[0].abs() < 1e-9), "x momentum");
     assert!(h.iter().all(|d| d.residual_max <= 1e-10));
@@ -252,7 +272,11 @@ fn still_tank_stays_at_rest_with_pressure_balancing_gravity() {
         };
         let mut sim = standing_wave_sim::<2>(&scene, 2e-3, planar);
         sim.advance(50).unwrap();
-        let vmax = sim.momenta_internal().iter().map(|v| v.norm()).fold(0.0, f64::max);
+        let vmax = sim
+            .momenta_internal()
+            .iter()
+            .map(|v| v.norm())
+            .fold(0.0, f64::max);
         assert!(vmax < 1e-9, "still tank moves: {vmax} (planar={planar})");
         let h = sim.history();
         assert!(h.iter().all(|d| d.residual_max <= 1e-10));
@@ -293,10 +317,15 @@ fn three_dimensional_slab_runs_on_the_same_code_path() {
     sim.advance(25).unwrap();
     let h = sim.history();
     assert!(h.iter().all(|d| d.residual_max <= 1e-10));
-    assert!(h.iter().all(|d| d.momentum[0].abs() < 1e-9 && d.momentum[2].abs() < 1e-9));
+    assert!(h
+        .iter()
+        .all(|d| d.momentum[0].abs() < 1e-9 && d.momentum[2].abs() < 1e-9));
     let e0 = h[0].e_total;
     let wave = 1000.0 * 9.81 * 0.01 * 2.0 / 4.0 * 0.7;
-    let max = h.iter().map(|d| (d.e_total - e0).abs() / wave).fold(0.0, f64::max);
+    let max = h
+        .iter()
+        .map(|d| (d.e_total - e0).abs() / wave)
+        .fold(0.0, f64::max);
     assert!(max < 5e-3, "3D energy error {max}");
 }
 
@@ -336,7 +365,8 @@ fn err_message_mentions_step(sim: &Simulation<2>) -> bool {
         iterations: 3,
         tolerance: 1e-10,
     };
-    e.to_string().contains(&format!("step {}", sim.step_count()))
+    e.to_string()
+        .contains(&format!("step {}", sim.step_count()))
 }
 
 #[test]

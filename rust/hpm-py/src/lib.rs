@@ -9,18 +9,38 @@ use hpm_core::{
     StepDiagnostics, Vector,
 };
 use numpy::{
-    AllowTypeChange, IntoPyArray, PyArray1, PyArray2, PyArrayLike1, PyArrayLike2,
-    PyArrayMethods, PyUntypedArrayMethods,
+    AllowTypeChange, IntoPyArray, PyArray1, PyArray2, PyArrayLike1, PyArrayLike2, PyArrayMethods,
+    PyUntypedArrayMethods,
 };
 use pyo3::create_exception;
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-create_exception!(_core, SimulationError, PyRuntimeError, "A step failed; the simulation stays at its last good state.");
-create_exception!(_core, ConvergenceError, SimulationError, "Newton-Raphson for the position constraints did not converge.");
-create_exception!(_core, SolverError, SimulationError, "A sparse factorisation or iterative solve failed.");
-create_exception!(_core, NonFiniteError, SimulationError, "The state became NaN or infinite.");
+create_exception!(
+    _core,
+    SimulationError,
+    PyRuntimeError,
+    "A step failed; the simulation stays at its last good state."
+);
+create_exception!(
+    _core,
+    ConvergenceError,
+    SimulationError,
+    "Newton-Raphson for the position constraints did not converge."
+);
+create_exception!(
+    _core,
+    SolverError,
+    SimulationError,
+    "A sparse factorisation or iterative solve failed."
+);
+create_exception!(
+    _core,
+    NonFiniteError,
+    SimulationError,
+    "The state became NaN or infinite."
+);
 
 fn to_py(e: HpmError) -> PyErr {
     let msg = e.to_string();
@@ -62,7 +82,11 @@ struct Simulation {
     inner: Inner,
 }
 
-fn rows<const D: usize>(a: &PyArrayLike2<'_, f64, AllowTypeChange>, name: &str, n: Option<usize>) -> PyResult<Vec<Vector<D>>> {
+fn rows<const D: usize>(
+    a: &PyArrayLike2<'_, f64, AllowTypeChange>,
+    name: &str,
+    n: Option<usize>,
+) -> PyResult<Vec<Vector<D>>> {
     let v = a.as_array();
     let shape = v.shape();
     if shape[1] != D || n.is_some_and(|n| shape[0] != n) {
@@ -83,11 +107,18 @@ fn rows<const D: usize>(a: &PyArrayLike2<'_, f64, AllowTypeChange>, name: &str, 
         .collect())
 }
 
-fn vector<const D: usize>(v: &Option<Vec<f64>>, name: &str, default: Vector<D>) -> PyResult<Vector<D>> {
+fn vector<const D: usize>(
+    v: &Option<Vec<f64>>,
+    name: &str,
+    default: Vector<D>,
+) -> PyResult<Vector<D>> {
     match v {
         None => Ok(default),
         Some(v) if v.len() == D => Ok(Vector::<D>::from_column_slice(v)),
-        Some(v) => Err(PyValueError::new_err(format!("{name} must have {D} components, got {}", v.len()))),
+        Some(v) => Err(PyValueError::new_err(format!(
+            "{name} must have {D} components, got {}",
+            v.len()
+        ))),
     }
 }
 
@@ -110,12 +141,17 @@ fn build<const D: usize>(
     let v = rows::<D>(velocities, "velocities", Some(n))?;
     let periodic_v = periodic.unwrap_or_else(|| vec![false; D]);
     if periodic_v.len() != D {
-        return Err(PyValueError::new_err(format!("periodic must have {D} entries, got {}", periodic_v.len())));
+        return Err(PyValueError::new_err(format!(
+            "periodic must have {D} entries, got {}",
+            periodic_v.len()
+        )));
     }
     let mut per = [false; D];
     per.copy_from_slice(&periodic_v);
     if per.iter().any(|&p| p) && (box_lo.is_none() || box_hi.is_none()) {
-        return Err(PyValueError::new_err("periodic axes need box_lo and box_hi"));
+        return Err(PyValueError::new_err(
+            "periodic axes need box_lo and box_hi",
+        ));
     }
     let lo = vector::<D>(&box_lo, "box_lo", Vector::<D>::zeros())?;
     let hi = vector::<D>(&box_hi, "box_hi", Vector::<D>::zeros())?;
@@ -131,7 +167,13 @@ fn build<const D: usize>(
     cfg.linear_solver = LinearSolverKind::parse(&config.linear_solver).map_err(to_py)?;
     cfg.skin = config.skin;
     cfg.threads = config.threads;
-    let input = ParticleInput { positions: q, velocities: v, masses, kinds, volumes };
+    let input = ParticleInput {
+        positions: q,
+        velocities: v,
+        masses,
+        kinds,
+        volumes,
+    };
     hpm_core::Simulation::with_planar_walls(input, domain, cfg, walls).map_err(to_py)
 }
 
@@ -149,7 +191,10 @@ struct ConfigArgs {
     threads: usize,
 }
 
-fn vec2d<'py, const D: usize>(py: Python<'py>, v: &[Vector<D>]) -> PyResult<Bound<'py, PyArray2<f64>>> {
+fn vec2d<'py, const D: usize>(
+    py: Python<'py>,
+    v: &[Vector<D>],
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let flat: Vec<f64> = v.iter().flat_map(|x| x.iter().copied()).collect();
     flat.into_pyarray(py).reshape([v.len(), D])
 }
@@ -158,7 +203,10 @@ fn history_dict<'py>(py: Python<'py>, h: &[StepDiagnostics]) -> PyResult<Bound<'
     let d = PyDict::new(py);
     macro_rules! col {
         ($name:expr, $f:expr) => {
-            d.set_item($name, h.iter().map($f).collect::<Vec<f64>>().into_pyarray(py))?;
+            d.set_item(
+                $name,
+                h.iter().map($f).collect::<Vec<f64>>().into_pyarray(py),
+            )?;
         };
     }
     col!("step", |x| x.step as f64);
@@ -168,7 +216,8 @@ fn history_dict<'py>(py: Python<'py>, h: &[StepDiagnostics]) -> PyResult<Bound<'
     col!("e_total", |x| x.e_total);
     for (k, axis) in ["x", "y", "z"].iter().enumerate() {
         col!(format!("momentum_{axis}"), |x| x.momentum[k]);
-        col!(format!("angular_momentum_{axis}"), |x| x.angular_momentum[k]);
+        col!(format!("angular_momentum_{axis}"), |x| x.angular_momentum
+            [k]);
     }
     col!("residual_max", |x| x.residual_max);
     col!("residual_rms", |x| x.residual_rms);
@@ -219,7 +268,10 @@ impl Simulation {
         let n = masses.len();
         let kinds_arr = kinds.as_array();
         if kinds_arr.len() != n {
-            return Err(PyValueError::new_err(format!("kinds has {} entries for {n} masses", kinds_arr.len())));
+            return Err(PyValueError::new_err(format!(
+                "kinds has {} entries for {n} masses",
+                kinds_arr.len()
+            )));
         }
         let mut kinds_v = Vec::with_capacity(n);
         for (i, &k) in kinds_arr.iter().enumerate() {
@@ -236,7 +288,9 @@ impl Simulation {
         let volumes: Option<Vec<f64>> = volumes.map(|v| v.as_array().iter().copied().collect());
         let shape = positions.shape().to_vec();
         if shape.len() != 2 {
-            return Err(PyValueError::new_err(format!("positions must be a 2-D array, got shape {shape:?}")));
+            return Err(PyValueError::new_err(format!(
+                "positions must be a 2-D array, got shape {shape:?}"
+            )));
         }
         let dim = shape[1];
         let cfg = ConfigArgs {
@@ -255,11 +309,35 @@ impl Simulation {
         let walls = planar_walls.unwrap_or_default();
         let inner = match dim {
             2 => {
-                let s = build::<2>(&positions, &velocities, masses, kinds_v, volumes, box_lo, box_hi, periodic, gravity, walls, cfg)?;
+                let s = build::<2>(
+                    &positions,
+                    &velocities,
+                    masses,
+                    kinds_v,
+                    volumes,
+                    box_lo,
+                    box_hi,
+                    periodic,
+                    gravity,
+                    walls,
+                    cfg,
+                )?;
                 Inner::D2(Box::new(s))
             }
             3 => {
-                let s = build::<3>(&positions, &velocities, masses, kinds_v, volumes, box_lo, box_hi, periodic, gravity, walls, cfg)?;
+                let s = build::<3>(
+                    &positions,
+                    &velocities,
+                    masses,
+                    kinds_v,
+                    volumes,
+                    box_lo,
+                    box_hi,
+                    periodic,
+                    gravity,
+                    walls,
+                    cfg,
+                )?;
                 Inner::D3(Box::new(s))
             }
             other => {
@@ -351,7 +429,11 @@ impl Simulation {
     }
 
     /// Kernel-smoothed fluid volume fraction at points (M, D).
-    fn colour<'py>(&self, py: Python<'py>, points: PyArrayLike2<'py, f64, AllowTypeChange>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    fn colour<'py>(
+        &self,
+        py: Python<'py>,
+        points: PyArrayLike2<'py, f64, AllowTypeChange>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         match &self.inner {
             Inner::D2(s) => {
                 let p = rows::<2>(&points, "points", None)?;
@@ -373,7 +455,12 @@ impl Simulation {
         let out = PyDict::new(py);
         for (k, v) in d.iter() {
             let arr = v.cast_into::<PyArray1<f64>>()?;
-            let x: f64 = arr.readonly().as_slice()?.first().copied().unwrap_or(f64::NAN);
+            let x: f64 = arr
+                .readonly()
+                .as_slice()?
+                .first()
+                .copied()
+                .unwrap_or(f64::NAN);
             out.set_item(k, x)?;
         }
         Ok(out)
@@ -443,7 +530,15 @@ fn standing_wave<'py>(
     wall_layers: usize,
     slab_layers: usize,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let scene = StandingWave { spacing, amplitude, depth, wavelength, density, wall_layers, slab_layers };
+    let scene = StandingWave {
+        spacing,
+        amplitude,
+        depth,
+        wavelength,
+        density,
+        wall_layers,
+        slab_layers,
+    };
     let d = PyDict::new(py);
     macro_rules! fill {
         ($D:literal) => {{
@@ -451,7 +546,11 @@ fn standing_wave<'py>(
             d.set_item("positions", vec2d(py, &input.positions)?)?;
             d.set_item("velocities", vec2d(py, &input.velocities)?)?;
             d.set_item("masses", input.masses.into_pyarray(py))?;
-            let kinds: Vec<i8> = input.kinds.iter().map(|k| if *k == Kind::Fluid { 0 } else { 1 }).collect();
+            let kinds: Vec<i8> = input
+                .kinds
+                .iter()
+                .map(|k| if *k == Kind::Fluid { 0 } else { 1 })
+                .collect();
             d.set_item("kinds", kinds.into_pyarray(py))?;
             d.set_item("box_lo", domain.lo.as_slice().to_vec())?;
             d.set_item("box_hi", domain.hi.as_slice().to_vec())?;
@@ -461,7 +560,11 @@ fn standing_wave<'py>(
     match dim {
         2 => fill!(2),
         3 => fill!(3),
-        other => return Err(PyValueError::new_err(format!("dim must be 2 or 3, got {other}"))),
+        other => {
+            return Err(PyValueError::new_err(format!(
+                "dim must be 2 or 3, got {other}"
+            )))
+        }
     }
     d.set_item("spacing", spacing)?;
     d.set_item("wall_layers", wall_layers)?;

@@ -1,0 +1,145 @@
+"""The Python API of the extension: set-up, stepping, state, and clear errors for bad input.
+
+These tests import the compiled module directly: if it is not built they fail, not skip.
+"""
+
+from __future__ import annotations
+
+import hpm_rs
+import numpy as np
+import pytest
+from hpm_rs import _core
+from hpm_rs.scenes import standing_wave_simulation
+
+
+def _drop(n: int = 5, dx: float = 0.1) -> dict[str, np.ndarray]:
+    g = np.arange(-n, n + 1) * dx
+    x, y = np.meshgrid(g, g)
+    pts = np.column_stack([x.ravel(), y.ravel()])
+    pts = pts[np.linalg.norm(pts, axis=1) <= n * dx + 1e-12]
+    vel = np.column_stack([0.2 - pts[:, 1], pts[:, 0]])
+    return {
+        "positions": pts,
+        "velocities": vel,
+        "masses": np.full(len(pts), 1000 * dx * dx),
+        "kinds": np.zeros(len(pts), dtype=np.int64),
+    }
+
+
+def _make(**over: object) -> _core.Simulation:
+    d = _drop()
+    kw: dict[str, object] = {"dt": 1e-3, "spacing": 0.1}
+    d.update({k: v for k, v in over.items() if k in d})  # type: ignore[misc]
+    kw.update({k: v for k, v in over.items() if k not in d})
+    return _core.Simulation(d["positions"], d["velocities"], d["masses"], d["kinds"], **kw)
+
+
+def test_step_conserves_momentum_and_reports_diagnostics() -> None:
+    sim = _make(threads=2)
+    sim.step(20)
+    assert sim.step_count == 20
+    assert sim.time == pytest.approx(0.02)
+    h = sim.diagnostics()
+    assert len(h["time"]) == 21
+    assert np.ptp(h["momentum_x"]) < 1e-12 * abs(h["momentum_x"][0])
+    assert np.ptp(h["angular_momentum_z"]) < 1e-11 * abs(h["angular_momentum_z"][0])
+    assert h["residual_max"].max() <= 1e-10
+    assert sim.positions.shape == (sim.n_particles, 2)
+    assert set(sim.timers()) >= {"neighbor_search", "factorization", "solves", "total"}
+
+
+def test_arrays_come_back_in_the_users_order() -> None:
+    d = _drop()
+    perm = np.random.default_rng(1).permutation(len(d["masses"]))
+    kinds = d["kinds"].copy()
+    sim = _core.Simulation(
+        d["positions"][perm], d["velocities"][perm], d["masses"][perm], kinds, dt=1e-3, spacing=0.1
+    )
+    np.testing.assert_allclose(sim.positions, d["positions"][perm])
+    np.testing.assert_allclose(sim.velocities, d["velocities"][perm], atol=1e-12)
+
+
+def test_non_contiguous_and_integer_inputs_are_accepted() -> None:
+    d = _drop()
+    wide = np.zeros((len(d["masses"]), 4))
+    wide[:, ::2] = d["positions"]
+    sim = _core.Simulation(
+        wide[:, ::2], d["velocities"].tolist(), d["masses"], d["kinds"].astype(np.int8),
+        dt=1e-3, spacing=0.1,
+    )
+    np.testing.assert_allclose(sim.positions, d["positions"])
+
+
+@pytest.mark.parametrize(
+    ("over", "fragment"),
+    [
+        ({"dt": 0.0}, "dt"),
+        ({"dt": float("nan")}, "dt"),
+        ({"support": 0.5}, "support"),
+        ({"kernel": "mps"}, "kernel"),
+        ({"free_surface": "maybe"}, "free-surface"),
+        ({"linear_solver": "lu"}, "linear solver"),
+        ({"gravity": [0.0]}, "gravity"),
+        ({"periodic": [True, False]}, "box_lo"),
+    ],
+)
+def test_bad_parameters_raise_value_error(over: dict[str, object], fragment: str) -> None:
+    with pytest.raises(ValueError, match=fragment):
+        _make(**over)
+
+
+def test_bad_arrays_raise_value_error() -> None:
+    d = _drop()
+    bad = d["positions"].copy()
+    bad[3, 1] = np.nan
+    with pytest.raises(ValueError, match="not finite"):
+        _make(positions=bad)
+    v = d["velocities"].copy()
+    v[0, 0] = np.inf
+    with pytest.raises(ValueError, match="not finite"):
+        _make(velocities=v)
+    m = d["masses"].copy()
+    m[2] = -1.0
+    with pytest.raises(ValueError, match="mass"):
+        _make(masses=m)
+    with pytest.raises(ValueError, match="shape"):
+        _make(velocities=d["velocities"][:-1])
+    with pytest.raises(ValueError, match="2 or 3"):
+        _make(positions=np.zeros((len(d["masses"]), 4)), velocities=np.zeros((len(d["masses"]), 4)))
+    c = d["positions"].copy()
+    c[1] = c[0]
+    with pytest.raises(ValueError, match="coincide"):
+        _make(positions=c)
+    with pytest.raises(ValueError, match="no fluid"):
+        _make(kinds=np.ones(len(d["masses"]), dtype=np.int64))
+    with pytest.raises(ValueError, match="kinds"):
+        _make(kinds=np.full(len(d["masses"]), 7))
+    with pytest.raises(ValueError, match="outside the periodic box"):
+        _make(box_lo=[-0.2, -1.0], box_hi=[0.2, 1.0], periodic=[True, False], support=1.2)
+    with pytest.raises(ValueError, match="positions"):
+        _make(positions="not an array")
+
+
+def test_newton_failure_raises_convergence_error_and_keeps_state() -> None:
+    sim = standing_wave_simulation(spacing=0.1, dt=4e-3)
+    sim2 = _core.Simulation(
+        sim.positions, sim.velocities, sim.masses, sim.kinds, dt=4e-3, spacing=0.1,
+        box_lo=sim.info()["box_lo"], box_hi=sim.info()["box_hi"], periodic=[True, False],
+        gravity=[0.0, -9.81], planar_walls=[(1, -1.0, -1, 3)], max_newton=1, tolerance=1e-14,
+    )
+    before = sim2.positions
+    with pytest.raises(hpm_rs.ConvergenceError, match="step 0"):
+        sim2.step(3)
+    assert sim2.step_count == 0
+    np.testing.assert_array_equal(sim2.positions, before)
+    assert issubclass(hpm_rs.ConvergenceError, hpm_rs.SimulationError)
+
+
+def test_three_dimensional_standing_wave_steps() -> None:
+    sim = standing_wave_simulation(dim=3, spacing=0.1, dt=4e-3, slab_layers=7)
+    sim.step(5)
+    h = sim.diagnostics()
+    assert sim.dim == 3
+    assert h["residual_max"].max() <= 1e-10
+    assert np.abs(h["momentum_x"]).max() < 1e-9
+    assert np.abs(h["momentum_z"]).max() < 1e-9
