@@ -245,8 +245,12 @@ pub struct Simulation<const D: usize> {
     p: Vec<Vector<D>>,
     /// `λ^{n+1/2}` of the last step (Newton warm start).
     lambda_half: Vec<f64>,
+    /// `λ^{n−3/2}`, for the extrapolated warm start.
+    lambda_half_prev: Vec<f64>,
     /// `λ^{n}`: the pressure from the last momentum projection.
     pressure: Vec<f64>,
+    /// `λ^{n−1}`.
+    pressure_prev: Vec<f64>,
     active: Vec<bool>,
     all_active: bool,
     step: u64,
@@ -469,7 +473,9 @@ impl<const D: usize> Simulation<D> {
             q,
             p,
             lambda_half: vec![0.0; n_mobile],
+            lambda_half_prev: vec![0.0; n_mobile],
             pressure: vec![0.0; n_mobile],
+            pressure_prev: vec![0.0; n_mobile],
             active: vec![true; n_mobile],
             all_active: true,
             step: 0,
@@ -572,7 +578,9 @@ impl<const D: usize> Simulation<D> {
         let mut mu = vec![0.0; nm];
         self.projection_solve(false, &b, &mut mu)?;
         self.pressure.copy_from_slice(&mu);
+        self.pressure_prev.copy_from_slice(&mu);
         self.lambda_half.copy_from_slice(&mu);
+        self.lambda_half_prev.copy_from_slice(&mu);
         let residual = rho_residual(&self.model, &self.geom.rho, &self.active);
         let d = self.measure(&residual, 0, 0, 1, false);
         self.history.push(d);
@@ -669,7 +677,14 @@ impl<const D: usize> Simulation<D> {
 
     /// Solves `A(q) x = b` by PCG (`x` holds the initial guess), `q` the configuration of
     /// `geom` or `geom_new`. Returns the iterations.
-    fn pcg_solve(&mut self, use_new: bool, b: &[f64], x: &mut [f64], tol: f64) -> Result<u32> {
+    fn pcg_solve(
+        &mut self,
+        use_new: bool,
+        b: &[f64],
+        x: &mut [f64],
+        tol: f64,
+        abs_tol_max: f64,
+    ) -> Result<u32> {
         let t0 = Instant::now();
         let geom = if use_new { &self.geom_new } else { &self.geom };
         let nm = self.model.n_mobile;
@@ -714,6 +729,7 @@ impl<const D: usize> Simulation<D> {
             b,
             x,
             tol,
+            abs_tol_max,
             self.config.cg_max_iterations,
         );
         self.timers.solves += t0.elapsed().as_secs_f64();
@@ -725,9 +741,20 @@ impl<const D: usize> Simulation<D> {
             })
     }
 
+    /// The projection is solved to the relative tolerance, or until the residual `r`
+    /// leaves a constraint drift `Δt · (Δt/2) |r_i| / V_i` (from `G v^{n+1} = Δt/2 r`) below
+    /// 1 % of the Newton tolerance over a step, whichever comes first.
     fn projection_solve(&mut self, use_new: bool, b: &[f64], x: &mut [f64]) -> Result<u32> {
         let tol = self.config.projection_tolerance;
-        self.pcg_solve(use_new, b, x, tol)
+        let dt = self.config.dt;
+        let v_min = self
+            .model
+            .volume
+            .iter()
+            .cloned()
+            .fold(f64::INFINITY, f64::min);
+        let abs_tol = 0.01 * self.config.tolerance * 2.0 * v_min / (dt * dt);
+        self.pcg_solve(use_new, b, x, tol, abs_tol)
     }
 
     /// One Newton update direction `δ ≈ A(qⁿ)⁻¹ g`.
@@ -743,7 +770,7 @@ impl<const D: usize> Simulation<D> {
         } else {
             delta.iter_mut().for_each(|d| *d = 0.0);
             let tol = self.config.newton_cg_tolerance;
-            self.pcg_solve(false, &rhs, &mut delta, tol)
+            self.pcg_solve(false, &rhs, &mut delta, tol, 0.0)
         };
         self.mask(&mut delta);
         self.scratch.rhs = rhs;
@@ -845,8 +872,11 @@ impl<const D: usize> Simulation<D> {
         }
         self.ensure_preconditioner(false)?;
         // 2. Newton–Raphson for λ^{n+1/2} (with an active set in the unilateral mode).
+        // Warm start: linear extrapolation of the last two multipliers (O(Δt²) close).
         let mut lambda = std::mem::take(&mut self.scratch.lambda);
-        lambda.copy_from_slice(&self.lambda_half);
+        for i in 0..nm {
+            lambda[i] = 2.0 * self.lambda_half[i] - self.lambda_half_prev[i];
+        }
         let result = self.newton(&mut lambda);
         let (newton_iterations, mut solver_iterations, sweeps) = match result {
             Ok(v) => v,
@@ -896,7 +926,9 @@ impl<const D: usize> Simulation<D> {
         });
         self.geom_new = geom_new;
         let mut mu = std::mem::take(&mut self.scratch.mu);
-        mu.copy_from_slice(&self.pressure);
+        for i in 0..nm {
+            mu[i] = 2.0 * self.pressure[i] - self.pressure_prev[i];
+        }
         let mut projection_sweeps = 0;
         let mut projection_iterations = 0;
         let outcome = loop {
@@ -984,8 +1016,10 @@ impl<const D: usize> Simulation<D> {
             self.q[i] = dom.wrap(self.scratch.q_new[i]);
         }
         std::mem::swap(&mut self.p, &mut self.scratch.p_new);
+        std::mem::swap(&mut self.lambda_half_prev, &mut self.lambda_half);
         self.lambda_half.copy_from_slice(&lambda);
         self.scratch.lambda = lambda;
+        std::mem::swap(&mut self.pressure_prev, &mut self.pressure);
         self.pressure.copy_from_slice(&mu);
         self.scratch.mu = mu;
         std::mem::swap(&mut self.geom, &mut self.geom_new);

@@ -195,8 +195,8 @@ pub fn dot(a: &[f64], b: &[f64]) -> f64 {
 }
 
 impl Pcg {
-    /// Solves `A x = b` to `|b − A x| ≤ tol |b|`, `x` holding the initial guess.
-    /// Returns the iterations (operator applications after the first residual).
+    /// Solves `A x = b` until `|b − A x|₂ ≤ tol |b|₂` or `max_i |b − A x|_i ≤ abs_tol_max`,
+    /// `x` holding the initial guess. Returns the iterations.
     pub fn solve(
         &mut self,
         mut apply: impl FnMut(&[f64], &mut [f64]),
@@ -204,6 +204,7 @@ impl Pcg {
         b: &[f64],
         x: &mut [f64],
         tol: f64,
+        abs_tol_max: f64,
         max_iterations: usize,
     ) -> Result<usize, String> {
         let n = b.len();
@@ -221,7 +222,8 @@ impl Pcg {
             .par_iter_mut()
             .zip(b.par_iter().zip(self.ap.par_iter()))
             .for_each(|(r, (b, ax))| *r = b - ax);
-        if dot(&self.r, &self.r).sqrt() <= target {
+        let max_abs = |r: &[f64]| r.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        if dot(&self.r, &self.r).sqrt() <= target || max_abs(&self.r) <= abs_tol_max {
             return Ok(0);
         }
         precond(&self.r, &mut self.z);
@@ -247,7 +249,7 @@ impl Pcg {
                     "CG produced a non-finite residual at iteration {it}"
                 ));
             }
-            if rnorm <= target {
+            if rnorm <= target || max_abs(&self.r) <= abs_tol_max {
                 return Ok(it);
             }
             precond(&self.r, &mut self.z);
@@ -322,6 +324,7 @@ mod tests {
                 &b,
                 &mut y,
                 1e-12,
+                0.0,
                 1000,
             )
             .unwrap();
