@@ -1154,6 +1154,11 @@ impl<const D: usize> Simulation<D> {
                     tolerance: tol,
                 });
             }
+            // The Newton matrix must carry the new active set.
+            if self.config.linear_solver == LinearSolverKind::Cholesky {
+                self.refactor_due = true;
+                self.ensure_preconditioner(false)?;
+            }
         }
     }
 

@@ -409,3 +409,97 @@ fn bad_input_is_rejected_with_named_errors() {
     a.masses.pop();
     is_invalid(Simulation::new(a, Domain::open(), cfg()), "disagree");
 }
+
+/// A small dam break in a box of wall particles: the unilateral free surface.
+fn dam_break(dx: f64) -> (ParticleInput<2>, Domain<2>) {
+    let (a, tank) = (0.3, 1.2);
+    let layers = 3;
+    let mut positions = Vec::new();
+    let mut kinds = Vec::new();
+    let nx = (a / dx).round() as i32;
+    let ny = (2.0 * a / dx).round() as i32;
+    for i in 0..nx {
+        for j in 0..ny {
+            positions.push(Vector::<2>::new(
+                (i as f64 + 0.5) * dx,
+                (j as f64 + 0.5) * dx,
+            ));
+            kinds.push(Kind::Fluid);
+        }
+    }
+    let nt = (tank / dx).round() as i32;
+    for i in -layers..nt + layers {
+        for j in -layers..ny + 4 {
+            let inside_x = (0..nt).contains(&i);
+            if j < 0 || !inside_x {
+                positions.push(Vector::<2>::new(
+                    (i as f64 + 0.5) * dx,
+                    (j as f64 + 0.5) * dx,
+                ));
+                kinds.push(Kind::Wall);
+            }
+        }
+    }
+    let n = positions.len();
+    (
+        ParticleInput {
+            positions,
+            velocities: vec![Vector::<2>::zeros(); n],
+            masses: vec![1000.0 * dx * dx; n],
+            kinds,
+            volumes: None,
+        },
+        Domain::open(),
+    )
+}
+
+#[test]
+fn unilateral_dam_break_keeps_densities_below_rest_and_pressures_non_negative() {
+    let dx = 0.05;
+    let (input, domain) = dam_break(dx);
+    let mut cfg = Config::<2>::new(dx, 2e-3);
+    cfg.gravity[1] = -9.81;
+    cfg.free_surface = hpm_core::FreeSurface::Unilateral;
+    cfg.threads = 2;
+    let mut sim = Simulation::new(input, domain, cfg).unwrap();
+    let rest = sim.rest_density_internal()[0];
+    sim.advance(150).unwrap();
+    let rho = sim.density_internal();
+    let lam = sim.pressure_internal();
+    assert!(
+        rho.iter().all(|r| *r <= rest * (1.0 + 1e-9)),
+        "compressed particle"
+    );
+    assert!(lam.iter().all(|l| *l >= 0.0), "negative pressure");
+    for (i, (&r, &l)) in rho.iter().zip(lam).enumerate() {
+        // Complementarity: pressure only where the density is at rest.
+        if l > 0.0 {
+            assert!(
+                (r / rest - 1.0).abs() < 1e-8,
+                "particle {i}: λ={l} but ρ/ρ0={}",
+                r / rest
+            );
+        }
+    }
+    let q = sim.positions_internal();
+    let ymin = q[..sim.n_fluid()]
+        .iter()
+        .map(|x| x[1])
+        .fold(f64::INFINITY, f64::min);
+    let xmin = q[..sim.n_fluid()]
+        .iter()
+        .map(|x| x[0])
+        .fold(f64::INFINITY, f64::min);
+    // The first layer of wall particles sits half a spacing outside the tank face. With
+    // ρ ≤ ρ0 a particle may sink below the face until its density is restored (about a
+    // quarter spacing here), but it must not pass the wall particles.
+    assert!(
+        ymin > -0.5 * dx && xmin > -0.5 * dx,
+        "crossed a wall: xmin {xmin}, ymin {ymin}"
+    );
+    // The column has collapsed: the front moved right of the initial width.
+    let front = q[..sim.n_fluid()].iter().map(|x| x[0]).fold(0.0, f64::max);
+    assert!(front > 0.4, "front at {front}");
+    let h = sim.history();
+    assert!(h.iter().all(|d| d.residual_max <= 1e-10));
+}
