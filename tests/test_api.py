@@ -143,3 +143,34 @@ def test_three_dimensional_standing_wave_steps() -> None:
     assert h["residual_max"].max() <= 1e-10
     assert np.abs(h["momentum_x"]).max() < 1e-9
     assert np.abs(h["momentum_z"]).max() < 1e-9
+
+
+def test_ctrl_c_stops_between_steps_and_keeps_a_good_state() -> None:
+    import os
+    import signal
+    import threading
+
+    sim = standing_wave_simulation(spacing=0.1, dt=4e-3)
+    timer = threading.Timer(0.3, lambda: os.kill(os.getpid(), signal.SIGINT))
+    timer.start()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            sim.step(10**9)
+    finally:
+        timer.cancel()
+    n = sim.step_count
+    assert 0 < n < 10**9
+    assert np.isfinite(sim.positions).all()
+    assert len(sim.diagnostics()["time"]) == n + 1
+    sim.step(2)  # still usable
+    assert sim.step_count == n + 2
+
+
+def test_unilateral_free_surface_keeps_density_at_or_below_rest() -> None:
+    sim = standing_wave_simulation(spacing=0.1, dt=4e-3, free_surface="unilateral")
+    sim.step(20)
+    fluid = sim.kinds == 0
+    rho, rho0, lam = sim.density[fluid], sim.rest_density[fluid], sim.pressure[fluid]
+    assert (rho <= rho0 * (1 + 1e-9)).all()
+    assert (lam >= 0).all()
+    assert sim.diagnostics()["residual_max"].max() <= 1e-10
