@@ -503,3 +503,31 @@ fn unilateral_dam_break_keeps_densities_below_rest_and_pressures_non_negative() 
     let h = sim.history();
     assert!(h.iter().all(|d| d.residual_max <= 1e-10));
 }
+
+#[test]
+fn results_do_not_depend_on_the_thread_count() {
+    let scene = StandingWave {
+        spacing: 0.1,
+        ..Default::default()
+    };
+    let run = |threads: usize| {
+        let (input, domain) = scene.build::<2>().unwrap();
+        let mut cfg = Config::<2>::new(0.1, 4e-3);
+        cfg.gravity[1] = -9.81;
+        cfg.threads = threads;
+        let mut sim = Simulation::new(input, domain, cfg).unwrap();
+        sim.advance(40).unwrap();
+        (
+            sim.positions(),
+            sim.velocities(),
+            sim.pressure_internal().to_vec(),
+        )
+    };
+    let a = run(1);
+    let b = run(2);
+    let c = run(3);
+    assert!(
+        a == b && b == c,
+        "results differ between 1, 2 and 3 threads"
+    );
+}
