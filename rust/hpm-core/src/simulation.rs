@@ -1321,28 +1321,36 @@ impl<const D: usize> Simulation<D> {
     }
 
     /// Kernel-smoothed volume fraction `Σ_j V_j f(|x − q_j|)` at arbitrary points
-    /// (fluid particles only), used to locate the free surface.
-    pub fn colour(&self, points: &[Vector<D>]) -> Vec<f64> {
+    /// (fluid particles only), used to locate the free surface. Points outside the
+    /// periodic box are wrapped into it.
+    pub fn colour(&self, points: &[Vector<D>]) -> Result<Vec<f64>> {
+        if let Some(i) = points.iter().position(|x| !x.iter().all(|c| c.is_finite())) {
+            return invalid(format!("colour: point {i} is not finite"));
+        }
         let k = self.model.kernel;
-        let r = k.radius();
         let nm = self.model.n_mobile;
+        let m = points.len();
         let dom = &self.model.domain;
-        let q = &self.q[..nm];
+        // One cell-list pass with the points as query particles and the fluid behind them.
+        let mut all: Vec<Vector<D>> = points.iter().map(|x| dom.wrap(*x)).collect();
+        all.extend_from_slice(&self.q[..nm]);
         let vol = &self.model.volume;
         self.pool.install(|| {
-            points
-                .par_iter()
-                .map(|x| {
-                    let mut acc = 0.0;
-                    for (j, qj) in q.iter().enumerate() {
-                        let d = dom.min_image(qj - x);
-                        if d.iter().all(|c| c.abs() < r) {
-                            acc += vol[j] * k.value(d.norm());
-                        }
-                    }
-                    acc
+            let nl = NeighborList::build(&all, m, dom, k.radius())?;
+            Ok((0..m)
+                .into_par_iter()
+                .map(|i| {
+                    nl.of(i)
+                        .iter()
+                        .filter(|&&j| j as usize >= m)
+                        .map(|&j| {
+                            let j = j as usize;
+                            let r = dom.min_image(all[j] - all[i]).norm();
+                            vol[j - m] * k.value(r)
+                        })
+                        .sum()
                 })
-                .collect()
+                .collect())
         })
     }
 }

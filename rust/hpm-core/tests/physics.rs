@@ -531,3 +531,29 @@ fn results_do_not_depend_on_the_thread_count() {
         "results differ between 1, 2 and 3 threads"
     );
 }
+
+#[test]
+fn colour_is_one_inside_and_zero_outside_the_fluid() {
+    let scene = StandingWave {
+        spacing: 0.05,
+        amplitude: 0.0,
+        depth: 0.5,
+        wavelength: 0.5,
+        ..Default::default()
+    };
+    let sim = standing_wave_sim::<2>(&scene, 2e-3, true);
+    let pts = [
+        Vector::<2>::new(0.0, -0.25),
+        Vector::<2>::new(0.24, -0.3),
+        Vector::<2>::new(0.26, -0.3), // wraps around the periodic seam
+        Vector::<2>::new(0.1, 0.2),
+        Vector::<2>::new(0.0, 0.0),
+    ];
+    let c = sim.colour(&pts).unwrap();
+    for &v in &c[..3] {
+        assert!((v - 1.0).abs() < 0.02, "interior colour {v}");
+    }
+    assert_eq!(c[3], 0.0);
+    assert!((c[4] - 0.5).abs() < 0.05, "surface colour {}", c[4]);
+    assert!(sim.colour(&[Vector::<2>::new(f64::NAN, 0.0)]).is_err());
+}

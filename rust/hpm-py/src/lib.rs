@@ -437,11 +437,11 @@ impl Simulation {
         match &self.inner {
             Inner::D2(s) => {
                 let p = rows::<2>(&points, "points", None)?;
-                Ok(py.detach(|| s.colour(&p)).into_pyarray(py))
+                Ok(py.detach(|| s.colour(&p)).map_err(to_py)?.into_pyarray(py))
             }
             Inner::D3(s) => {
                 let p = rows::<3>(&points, "points", None)?;
-                Ok(py.detach(|| s.colour(&p)).into_pyarray(py))
+                Ok(py.detach(|| s.colour(&p)).map_err(to_py)?.into_pyarray(py))
             }
         }
     }
