@@ -20,7 +20,7 @@ use crate::fluid::{
 };
 use crate::kernel::{Kernel, KernelKind};
 use crate::neighbors::NeighborList;
-use crate::solver::{Cholesky, LinearSolverKind, Pcg, SymmetricMatrix};
+use crate::solver::{Cholesky, LinearSolverKind, Pcg, Stopping, SymmetricMatrix};
 use crate::Vector;
 use faer::Par;
 use rayon::prelude::*;
@@ -728,9 +728,11 @@ impl<const D: usize> Simulation<D> {
             },
             b,
             x,
-            tol,
-            abs_tol_max,
-            self.config.cg_max_iterations,
+            Stopping {
+                relative: tol,
+                max_abs: abs_tol_max,
+                max_iterations: self.config.cg_max_iterations,
+            },
         );
         self.timers.solves += t0.elapsed().as_secs_f64();
         result

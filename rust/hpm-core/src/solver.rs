@@ -194,6 +194,14 @@ pub fn dot(a: &[f64], b: &[f64]) -> f64 {
     partial.iter().sum()
 }
 
+/// When PCG stops: `|b − A x|₂ ≤ relative |b|₂` or `max_i |b − A x|_i ≤ max_abs`.
+#[derive(Clone, Copy, Debug)]
+pub struct Stopping {
+    pub relative: f64,
+    pub max_abs: f64,
+    pub max_iterations: usize,
+}
+
 impl Pcg {
     /// Solves `A x = b` until `|b − A x|₂ ≤ tol |b|₂` or `max_i |b − A x|_i ≤ abs_tol_max`,
     /// `x` holding the initial guess. Returns the iterations.
@@ -203,10 +211,13 @@ impl Pcg {
         mut precond: impl FnMut(&[f64], &mut [f64]),
         b: &[f64],
         x: &mut [f64],
-        tol: f64,
-        abs_tol_max: f64,
-        max_iterations: usize,
+        stop: Stopping,
     ) -> Result<usize, String> {
+        let Stopping {
+            relative: tol,
+            max_abs: abs_tol_max,
+            max_iterations,
+        } = stop;
         let n = b.len();
         for v in [&mut self.r, &mut self.z, &mut self.p, &mut self.ap] {
             v.resize(n, 0.0);
@@ -323,9 +334,11 @@ mod tests {
                 },
                 &b,
                 &mut y,
-                1e-12,
-                0.0,
-                1000,
+                Stopping {
+                    relative: 1e-12,
+                    max_abs: 0.0,
+                    max_iterations: 1000,
+                },
             )
             .unwrap();
         assert!(it > 0);
