@@ -174,3 +174,14 @@ def test_unilateral_free_surface_keeps_density_at_or_below_rest() -> None:
     assert (rho <= rho0 * (1 + 1e-9)).all()
     assert (lam >= 0).all()
     assert sim.diagnostics()["residual_max"].max() <= 1e-10
+
+
+def test_fourth_order_composition_is_available_and_conserves() -> None:
+    sim = standing_wave_simulation(spacing=0.1, dt=4e-3, integrator="yoshida4")
+    assert sim.info()["integrator"] == "yoshida4"
+    sim.step(10)
+    h = sim.diagnostics()
+    assert h["residual_max"].max() <= 1e-10
+    assert np.abs(h["momentum_x"]).max() < 1e-9
+    with pytest.raises(ValueError, match="integrator"):
+        standing_wave_simulation(spacing=0.1, dt=4e-3, integrator="euler")

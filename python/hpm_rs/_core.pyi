@@ -54,6 +54,7 @@ class Simulation:
         threads: int = 0,
         volumes: ArrayLike | None = None,
         planar_walls: Sequence[tuple[int, float, int, int]] | None = None,
+        integrator: str = "rattle",
     ) -> None: ...
     @property
     def dim(self) -> int: ...

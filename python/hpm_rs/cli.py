@@ -87,6 +87,15 @@ def build_parser() -> argparse.ArgumentParser:
         "--solver", choices=("cholesky", "cg"), default="cholesky", help="linear solver"
     )
     run.add_argument(
+        "--integrator",
+        choices=("rattle", "yoshida4"),
+        default="rattle",
+        help="RATTLE (2nd order) or its Yoshida triple-jump composition (4th order)",
+    )
+    run.add_argument(
+        "--tolerance", type=float, default=1e-10, help="Newton tolerance on max|g|/V (1e-10)"
+    )
+    run.add_argument(
         "--walls",
         choices=("planar", "particles"),
         default="planar",
@@ -234,6 +243,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         "kernel": args.kernel,
         "support": args.support,
         "solver": args.solver,
+        "integrator": args.integrator,
+        "tolerance": args.tolerance,
         "walls": args.walls,
         "slab_layers": args.slab_layers,
         "threads": args.threads,
@@ -269,6 +280,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
             linear_solver=args.solver,
             walls=args.walls,
             slab_layers=args.slab_layers,
+            integrator=args.integrator,
+            tolerance=args.tolerance,
         )
     except KeyboardInterrupt:
         summary["error"] = "interrupted while setting up"

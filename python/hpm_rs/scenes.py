@@ -32,6 +32,8 @@ def standing_wave_simulation(
     *,
     density: float = 1000.0,
     slab_layers: int = 8,
+    integrator: str = "rattle",
+    tolerance: float = 1e-10,
 ) -> _core.Simulation:
     """The paper's standing wave (Suzuki & Koshizuka, §3(1)) as a simulation.
 
@@ -93,6 +95,8 @@ def standing_wave_simulation(
         linear_solver=linear_solver,
         threads=threads,
         planar_walls=planar_walls,
+        integrator=integrator,
+        tolerance=tolerance,
     )
 
 

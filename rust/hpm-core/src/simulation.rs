@@ -88,6 +88,7 @@ pub struct Config<const D: usize> {
     pub refactor_max_age: u64,
     /// Worker threads (0: all cores).
     pub threads: usize,
+    pub integrator: Integrator,
 }
 
 impl<const D: usize> Config<D> {
@@ -111,6 +112,7 @@ impl<const D: usize> Config<D> {
             refactor_newton: 6,
             refactor_cg: 12,
             refactor_max_age: 200,
+            integrator: Integrator::Rattle,
             threads: 0,
         }
     }
@@ -199,6 +201,58 @@ pub struct ParticleInput<const D: usize> {
     pub volumes: Option<Vec<f64>>,
 }
 
+/// Time integrators.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Integrator {
+    /// RATTLE (2nd order, symplectic, time-reversible).
+    Rattle,
+    /// Yoshida's triple jump of RATTLE: stages `w1 Δt, w0 Δt, w1 Δt` (4th order).
+    Yoshida4,
+}
+
+impl Integrator {
+    pub fn parse(name: &str) -> Result<Self> {
+        match name {
+            "rattle" => Ok(Self::Rattle),
+            "yoshida4" | "rattle4" => Ok(Self::Yoshida4),
+            other => invalid(format!(
+                "unknown integrator {other:?}; expected \"rattle\" or \"yoshida4\""
+            )),
+        }
+    }
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Rattle => "rattle",
+            Self::Yoshida4 => "yoshida4",
+        }
+    }
+}
+
+/// Yoshida (1990): `w1 = 1/(2 − 2^{1/3})`, `w0 = 1 − 2 w1`.
+const YOSHIDA4: [f64; 3] = [
+    1.351_207_191_959_657_8,
+    -1.702_414_383_919_315_5,
+    1.351_207_191_959_657_8,
+];
+
+#[derive(Default, Clone, Copy)]
+struct StageStats {
+    newton: u32,
+    solver: u32,
+    sweeps: u32,
+    rebuilt: bool,
+}
+
+struct SavedState<const D: usize> {
+    q: Vec<Vector<D>>,
+    p: Vec<Vector<D>>,
+    lambda_half: Vec<f64>,
+    lambda_half_prev: Vec<f64>,
+    pressure: Vec<f64>,
+    pressure_prev: Vec<f64>,
+    active: Vec<bool>,
+}
+
 /// The preconditioner of the constraint solves.
 enum Precond {
     /// Cholesky factor of `A(q_ref)` at an earlier configuration, refreshed when the
@@ -265,6 +319,8 @@ pub struct Simulation<const D: usize> {
     pcg: Pcg,
     scratch: Scratch<D>,
     pool: Arc<rayon::ThreadPool>,
+    /// Time step of the current RATTLE stage (`dt`, or a composition weight times it).
+    stage_dt: f64,
     history: Vec<StepDiagnostics>,
     timers: PhaseTimers,
     rebuilds: u64,
@@ -490,11 +546,13 @@ impl<const D: usize> Simulation<D> {
             pcg: Pcg::default(),
             scratch: Scratch::default(),
             pool: Arc::new(pool),
+            stage_dt: 0.0,
             history: Vec::new(),
             timers: PhaseTimers::default(),
             rebuilds: 0,
             factorizations: 0,
         };
+        sim.stage_dt = sim.config.dt;
         let pool = sim.pool.clone();
         pool.install(|| sim.initialise())?;
         Ok(sim)
@@ -748,7 +806,7 @@ impl<const D: usize> Simulation<D> {
     /// 1 % of the Newton tolerance over a step, whichever comes first.
     fn projection_solve(&mut self, use_new: bool, b: &[f64], x: &mut [f64]) -> Result<u32> {
         let tol = self.config.projection_tolerance;
-        let dt = self.config.dt;
+        let dt = self.stage_dt.abs();
         let v_min = self
             .model
             .volume
@@ -788,23 +846,96 @@ impl<const D: usize> Simulation<D> {
         Ok(())
     }
 
-    /// One RATTLE step.
+    /// One step: RATTLE, or its 4th-order composition (three RATTLE stages).
     pub fn step_once(&mut self) -> Result<()> {
         let pool = self.pool.clone();
         let t0 = Instant::now();
+        let dt = self.config.dt;
+        let weights: &[f64] = match self.config.integrator {
+            Integrator::Rattle => &[1.0],
+            Integrator::Yoshida4 => &YOSHIDA4,
+        };
+        let saved = (weights.len() > 1).then(|| self.save_state());
         let saved_active = self.active.clone();
-        let out = pool.install(|| self.step_inner(0));
-        if out.is_err() {
-            // Last good state: positions, momenta and multipliers were not touched; the
-            // active set and the preconditioner may have been.
-            if self.active != saved_active {
-                self.active = saved_active;
-                self.all_active = self.active.iter().all(|&a| a);
-                self.refactor_due = true;
+        let mut total = StageStats::default();
+        let mut out = Ok(());
+        for &w in weights {
+            self.stage_dt = w * dt;
+            match pool.install(|| self.step_inner(0)) {
+                Ok(st) => {
+                    total.newton += st.newton;
+                    total.solver += st.solver;
+                    total.sweeps += st.sweeps;
+                    total.rebuilt |= st.rebuilt;
+                }
+                Err(e) => {
+                    out = Err(e);
+                    break;
+                }
+            }
+        }
+        self.stage_dt = dt;
+        match out {
+            Ok(()) => {
+                self.step += 1;
+                self.time = self.step as f64 * dt;
+                let t1 = Instant::now();
+                let residual = rho_residual(&self.model, &self.geom.rho, &self.active);
+                let d = self.measure(
+                    &residual,
+                    total.newton,
+                    total.solver,
+                    total.sweeps,
+                    total.rebuilt,
+                );
+                self.history.push(d);
+                self.timers.diagnostics += t1.elapsed().as_secs_f64();
+            }
+            Err(_) => {
+                // Last good state. A single RATTLE stage commits nothing before it
+                // succeeds; a composition may have committed earlier stages.
+                if let Some(state) = saved {
+                    pool.install(|| self.restore_state(state))?;
+                } else if self.active != saved_active {
+                    self.active = saved_active;
+                    self.all_active = self.active.iter().all(|&a| a);
+                    self.refactor_due = true;
+                }
             }
         }
         self.timers.total += t0.elapsed().as_secs_f64();
         out
+    }
+
+    fn save_state(&self) -> SavedState<D> {
+        SavedState {
+            q: self.q[..self.model.n_mobile].to_vec(),
+            p: self.p.clone(),
+            lambda_half: self.lambda_half.clone(),
+            lambda_half_prev: self.lambda_half_prev.clone(),
+            pressure: self.pressure.clone(),
+            pressure_prev: self.pressure_prev.clone(),
+            active: self.active.clone(),
+        }
+    }
+
+    fn restore_state(&mut self, s: SavedState<D>) -> Result<()> {
+        let nm = self.model.n_mobile;
+        self.q[..nm].copy_from_slice(&s.q);
+        self.p = s.p;
+        self.lambda_half = s.lambda_half;
+        self.lambda_half_prev = s.lambda_half_prev;
+        self.pressure = s.pressure;
+        self.pressure_prev = s.pressure_prev;
+        self.active = s.active;
+        self.all_active = self.active.iter().all(|&a| a);
+        self.rebuild_neighbors()?;
+        let mut geom = std::mem::take(&mut self.geom);
+        self.model
+            .geometry(&self.q, &self.nl, &self.slot_owner, &mut geom);
+        self.geom = geom;
+        self.refactor_due = true;
+        Ok(())
     }
 
     fn max_displacement(&self, q: &[Vector<D>]) -> f64 {
@@ -837,9 +968,9 @@ impl<const D: usize> Simulation<D> {
         }
     }
 
-    fn step_inner(&mut self, attempt: u32) -> Result<()> {
+    fn step_inner(&mut self, attempt: u32) -> Result<StageStats> {
         let nm = self.model.n_mobile;
-        let dt = self.config.dt;
+        let dt = self.stage_dt;
         let half_skin = 0.5 * self.config.skin * self.model.kernel.radius();
         let gravity = self.config.gravity;
         let kick = |p: &Vector<D>, m: f64| p + gravity * (0.5 * dt * m);
@@ -1034,27 +1165,19 @@ impl<const D: usize> Simulation<D> {
                 self.refactor_due = true;
             }
         }
-        self.step += 1;
-        self.time = self.step as f64 * dt;
-        let t0 = Instant::now();
-        let residual = rho_residual(&self.model, &self.geom.rho, &self.active);
-        let d = self.measure(
-            &residual,
-            newton_iterations,
-            solver_iterations,
-            sweeps + projection_sweeps - 1,
+        Ok(StageStats {
+            newton: newton_iterations,
+            solver: solver_iterations,
+            sweeps: sweeps + projection_sweeps - 1,
             rebuilt,
-        );
-        self.history.push(d);
-        self.timers.diagnostics += t0.elapsed().as_secs_f64();
-        Ok(())
+        })
     }
 
     /// Newton–Raphson on `g(q* − Δt²/2 M⁻¹ G(qⁿ)ᵀ λ) = 0`. Leaves `q_new` and
     /// `force = G(qⁿ)ᵀ λ`. Returns (Newton iterations, solver iterations, active-set sweeps).
     fn newton(&mut self, lambda: &mut [f64]) -> Result<(u32, u32, u32)> {
         let nm = self.model.n_mobile;
-        let dt = self.config.dt;
+        let dt = self.stage_dt;
         let tol = self.config.tolerance;
         let unilateral = self.config.free_surface == FreeSurface::Unilateral;
         let mut total_it = 0u32;

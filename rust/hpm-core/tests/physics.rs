@@ -557,3 +557,47 @@ fn colour_is_one_inside_and_zero_outside_the_fluid() {
     assert!((c[4] - 0.5).abs() < 0.05, "surface colour {}", c[4]);
     assert!(sim.colour(&[Vector::<2>::new(f64::NAN, 0.0)]).is_err());
 }
+
+#[test]
+fn rattle_is_second_order_and_the_composition_fourth_order() {
+    let scene = StandingWave {
+        spacing: 0.1,
+        amplitude: 0.1,
+        ..Default::default()
+    };
+    let t_end = 0.16;
+    let run = |integrator: hpm_core::Integrator, dt: f64| {
+        let (input, domain) = scene.build::<2>().unwrap();
+        let mut cfg = Config::<2>::new(scene.spacing, dt);
+        cfg.gravity[1] = -9.81;
+        cfg.kernel = KernelKind::WendlandC4;
+        cfg.tolerance = 1e-13;
+        cfg.integrator = integrator;
+        let mut sim = Simulation::new(input, domain, cfg).unwrap();
+        sim.advance((t_end / dt).round() as u64).unwrap();
+        sim.positions()
+    };
+    use hpm_core::Integrator::{Rattle, Yoshida4};
+    let reference = run(Yoshida4, 1e-3);
+    let err = |q: &[Vector<2>]| {
+        q.iter()
+            .zip(&reference)
+            .map(|(a, b)| (a - b).norm())
+            .fold(0.0, f64::max)
+    };
+    let r1 = err(&run(Rattle, 8e-3));
+    let r2 = err(&run(Rattle, 4e-3));
+    let y1 = err(&run(Yoshida4, 8e-3));
+    let y2 = err(&run(Yoshida4, 4e-3));
+    let (pr, py) = ((r1 / r2).log2(), (y1 / y2).log2());
+    println!("rattle {r1:.3e} {r2:.3e} order {pr:.2}; yoshida4 {y1:.3e} {y2:.3e} order {py:.2}");
+    assert!(
+        (1.7..2.4).contains(&pr),
+        "RATTLE order {pr} ({r1:e}, {r2:e})"
+    );
+    assert!(
+        (3.4..4.6).contains(&py),
+        "composition order {py} ({y1:e}, {y2:e})"
+    );
+    assert!(y2 < r2, "the composition must be more accurate at equal dt");
+}

@@ -5,8 +5,8 @@
 
 use hpm_core::scenes::StandingWave;
 use hpm_core::{
-    Config, Domain, FreeSurface, HpmError, KernelKind, Kind, LinearSolverKind, ParticleInput,
-    StepDiagnostics, Vector,
+    Config, Domain, FreeSurface, HpmError, Integrator, KernelKind, Kind, LinearSolverKind,
+    ParticleInput, StepDiagnostics, Vector,
 };
 use numpy::{
     AllowTypeChange, IntoPyArray, PyArray1, PyArray2, PyArrayLike1, PyArrayLike2, PyArrayMethods,
@@ -167,6 +167,7 @@ fn build<const D: usize>(
     cfg.linear_solver = LinearSolverKind::parse(&config.linear_solver).map_err(to_py)?;
     cfg.skin = config.skin;
     cfg.threads = config.threads;
+    cfg.integrator = Integrator::parse(&config.integrator).map_err(to_py)?;
     let input = ParticleInput {
         positions: q,
         velocities: v,
@@ -189,6 +190,7 @@ struct ConfigArgs {
     linear_solver: String,
     skin: f64,
     threads: usize,
+    integrator: String,
 }
 
 fn vec2d<'py, const D: usize>(
@@ -237,7 +239,7 @@ impl Simulation {
         periodic=None, gravity=None, kernel="wendland_c2".to_string(), support=2.5,
         tolerance=1e-10, max_newton=50, free_surface="reference".to_string(),
         rest_density=None, linear_solver="cholesky".to_string(), skin=0.3, threads=0,
-        volumes=None, planar_walls=None
+        volumes=None, planar_walls=None, integrator="rattle".to_string()
     ))]
     #[allow(clippy::too_many_arguments)]
     fn new(
@@ -263,6 +265,7 @@ impl Simulation {
         threads: usize,
         volumes: Option<PyArrayLike1<'_, f64, AllowTypeChange>>,
         planar_walls: Option<Vec<(usize, f64, i32, usize)>>,
+        integrator: String,
     ) -> PyResult<Self> {
         let masses: Vec<f64> = masses.as_array().iter().copied().collect();
         let n = masses.len();
@@ -305,6 +308,7 @@ impl Simulation {
             linear_solver,
             skin,
             threads,
+            integrator,
         };
         let walls = planar_walls.unwrap_or_default();
         let inner = match dim {
@@ -491,6 +495,7 @@ impl Simulation {
             d.set_item("tolerance", c.tolerance)?;
             d.set_item("free_surface", c.free_surface.name())?;
             d.set_item("linear_solver", c.linear_solver.name())?;
+            d.set_item("integrator", c.integrator.name())?;
             d.set_item("skin", c.skin)?;
             d.set_item("threads", c.threads)?;
             d.set_item("gravity", c.gravity.as_slice().to_vec())?;
