@@ -1337,6 +1337,17 @@ impl<const D: usize> Simulation<D> {
         }
     }
 
+    /// Negates every momentum (and the multipliers' warm starts stay as they are: the
+    /// pressure is even under time reversal). RATTLE is time-reversible, so stepping on
+    /// retraces the trajectory up to the Newton tolerance.
+    pub fn reverse_momenta(&mut self) {
+        for p in self.p.iter_mut() {
+            *p = -*p;
+        }
+        self.lambda_half_prev.copy_from_slice(&self.lambda_half);
+        self.pressure_prev.copy_from_slice(&self.pressure);
+    }
+
     // ---- accessors -------------------------------------------------------------------
 
     pub fn config(&self) -> &Config<D> {

@@ -601,3 +601,35 @@ fn rattle_is_second_order_and_the_composition_fourth_order() {
     );
     assert!(y2 < r2, "the composition must be more accurate at equal dt");
 }
+
+#[test]
+fn rattle_retraces_its_trajectory_when_the_momenta_are_reversed() {
+    let scene = StandingWave {
+        spacing: 0.1,
+        ..Default::default()
+    };
+    let mut sim = standing_wave_sim::<2>(&scene, 4e-3, true);
+    let q0 = sim.positions();
+    let n = 50;
+    sim.advance(n).unwrap();
+    let moved = sim
+        .positions()
+        .iter()
+        .zip(&q0)
+        .map(|(a, b)| sim.domain().min_image(a - b).norm())
+        .fold(0.0, f64::max);
+    sim.reverse_momenta();
+    sim.advance(n).unwrap();
+    let back = sim
+        .positions()
+        .iter()
+        .zip(&q0)
+        .map(|(a, b)| sim.domain().min_image(a - b).norm())
+        .fold(0.0, f64::max);
+    println!(
+        "moved {moved:.3e}, returned to within {back:.3e} ({:.2e} spacings)",
+        back / 0.1
+    );
+    assert!(moved > 1e-3, "nothing moved");
+    assert!(back < 1e-8 * scene.spacing, "reversibility error {back:e}");
+}
