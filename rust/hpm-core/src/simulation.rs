@@ -261,7 +261,10 @@ enum Precond {
     Cholesky {
         chol: Box<Cholesky>,
         matrix: SymmetricMatrix,
+        entry_col: Vec<u32>,
         age: u64,
+        /// Neighbour-list generation the pattern was built from.
+        epoch: u64,
     },
     /// `diag(A(q))`, recomputed for every solve.
     Jacobi { inv_diag: Vec<f64> },
@@ -689,48 +692,101 @@ impl<const D: usize> Simulation<D> {
                 if !self.refactor_due {
                     return Ok(());
                 }
-                let geom = if use_new { &self.geom_new } else { &self.geom };
-                let t0 = Instant::now();
-                let mut matrix = newton_pattern(&self.nl, geom, self.model.n_mobile);
-                let mut entry_col = Vec::with_capacity(matrix.nnz());
-                for c in 0..matrix.n {
-                    let len = matrix.col_ptr[c + 1] - matrix.col_ptr[c];
-                    entry_col.extend(std::iter::repeat_n(c as u32, len));
-                }
-                let mut chol = Cholesky::analyse(&matrix, Par::Seq).map_err(|reason| {
-                    HpmError::LinearSolver {
-                        step: self.step + 1,
-                        reason,
-                    }
-                })?;
-                self.timers.symbolic_analysis += t0.elapsed().as_secs_f64();
-                timed(&mut self.timers.assembly, || {
-                    assemble_newton_matrix(
-                        &self.model,
-                        &self.nl,
-                        geom,
-                        &self.active,
-                        &entry_col,
-                        &mut matrix,
-                    )
-                });
-                let t0 = Instant::now();
-                let res = chol.factor(&matrix);
-                self.timers.factorization += t0.elapsed().as_secs_f64();
-                res.map_err(|reason| HpmError::LinearSolver {
-                    step: self.step + 1,
-                    reason,
-                })?;
-                self.factorizations += 1;
-                self.precond = Precond::Cholesky {
-                    chol: Box::new(chol),
-                    matrix,
-                    age: 0,
+                // While the neighbour lists are unchanged, keep the symbolic analysis and the
+                // pattern of the last one: pairs that entered the support since then are left
+                // out of the preconditioner (their f' is near zero at the edge of the
+                // support); the solves themselves always use the exact matrix-free operator.
+                let epoch = self.rebuilds;
+                let reuse =
+                    matches!(&self.precond, Precond::Cholesky { epoch: e, .. } if *e == epoch);
+                let old = std::mem::replace(&mut self.precond, Precond::Empty);
+                let (mut chol, mut matrix, entry_col) = match old {
+                    Precond::Cholesky {
+                        chol,
+                        matrix,
+                        entry_col,
+                        ..
+                    } if reuse => (chol, matrix, entry_col),
+                    _ => self.analyse_newton_pattern(use_new)?,
                 };
-                self.refactor_due = false;
+                let mut result =
+                    self.factor_newton_matrix(use_new, &mut chol, &mut matrix, &entry_col);
+                if result.is_err() && reuse {
+                    // The truncated pattern lost definiteness: analyse the exact one.
+                    let fresh = self.analyse_newton_pattern(use_new)?;
+                    (chol, matrix) = (fresh.0, fresh.1);
+                    let entry_col = fresh.2;
+                    result = self.factor_newton_matrix(use_new, &mut chol, &mut matrix, &entry_col);
+                    result?;
+                    self.finish_factor(chol, matrix, entry_col, epoch);
+                    return Ok(());
+                }
+                result?;
+                self.finish_factor(chol, matrix, entry_col, epoch);
                 Ok(())
             }
         }
+    }
+
+    fn finish_factor(
+        &mut self,
+        chol: Box<Cholesky>,
+        matrix: SymmetricMatrix,
+        entry_col: Vec<u32>,
+        epoch: u64,
+    ) {
+        self.factorizations += 1;
+        self.precond = Precond::Cholesky {
+            chol,
+            matrix,
+            entry_col,
+            age: 0,
+            epoch,
+        };
+        self.refactor_due = false;
+    }
+
+    /// Pattern of `A` from the pairs inside the support, and its symbolic analysis.
+    fn analyse_newton_pattern(
+        &mut self,
+        use_new: bool,
+    ) -> Result<(Box<Cholesky>, SymmetricMatrix, Vec<u32>)> {
+        let geom = if use_new { &self.geom_new } else { &self.geom };
+        let t0 = Instant::now();
+        let matrix = newton_pattern(&self.nl, geom, self.model.n_mobile);
+        let mut entry_col = Vec::with_capacity(matrix.nnz());
+        for c in 0..matrix.n {
+            let len = matrix.col_ptr[c + 1] - matrix.col_ptr[c];
+            entry_col.extend(std::iter::repeat_n(c as u32, len));
+        }
+        let chol =
+            Cholesky::analyse(&matrix, Par::Seq).map_err(|reason| HpmError::LinearSolver {
+                step: self.step + 1,
+                reason,
+            })?;
+        self.timers.symbolic_analysis += t0.elapsed().as_secs_f64();
+        Ok((Box::new(chol), matrix, entry_col))
+    }
+
+    /// Assembles `A` on the stored pattern and factorises it.
+    fn factor_newton_matrix(
+        &mut self,
+        use_new: bool,
+        chol: &mut Cholesky,
+        matrix: &mut SymmetricMatrix,
+        entry_col: &[u32],
+    ) -> Result<()> {
+        let geom = if use_new { &self.geom_new } else { &self.geom };
+        timed(&mut self.timers.assembly, || {
+            assemble_newton_matrix(&self.model, &self.nl, geom, &self.active, entry_col, matrix)
+        });
+        let t0 = Instant::now();
+        let res = chol.factor(matrix);
+        self.timers.factorization += t0.elapsed().as_secs_f64();
+        res.map_err(|reason| HpmError::LinearSolver {
+            step: self.step + 1,
+            reason,
+        })
     }
 
     /// Solves `A(q) x = b` by PCG (`x` holds the initial guess), `q` the configuration of
