@@ -20,7 +20,7 @@ use crate::fluid::{
 };
 use crate::kernel::{Kernel, KernelKind};
 use crate::neighbors::NeighborList;
-use crate::solver::{Cholesky, LinearSolverKind, Pcg, Stopping, SymmetricMatrix};
+use crate::solver::{Anderson, Cholesky, LinearSolverKind, Pcg, Stopping, SymmetricMatrix};
 use crate::Vector;
 use faer::Par;
 use rayon::prelude::*;
@@ -89,6 +89,8 @@ pub struct Config<const D: usize> {
     /// Worker threads (0: all cores).
     pub threads: usize,
     pub integrator: Integrator,
+    /// Anderson-acceleration window of the Newton iteration (0: plain quasi-Newton).
+    pub anderson: usize,
 }
 
 impl<const D: usize> Config<D> {
@@ -113,6 +115,7 @@ impl<const D: usize> Config<D> {
             refactor_cg: 12,
             refactor_max_age: 200,
             integrator: Integrator::Rattle,
+            anderson: 4,
             threads: 0,
         }
     }
@@ -320,6 +323,7 @@ pub struct Simulation<const D: usize> {
     precond: Precond,
     refactor_due: bool,
     pcg: Pcg,
+    anderson: Anderson,
     scratch: Scratch<D>,
     pool: Arc<rayon::ThreadPool>,
     /// Time step of the current RATTLE stage (`dt`, or a composition weight times it).
@@ -525,6 +529,7 @@ impl<const D: usize> Simulation<D> {
             rho0: vec![0.0; n_mobile],
             planar_walls,
         };
+        let config_anderson = config.anderson;
         let mut sim = Self {
             config,
             model,
@@ -547,6 +552,7 @@ impl<const D: usize> Simulation<D> {
             precond: Precond::Empty,
             refactor_due: true,
             pcg: Pcg::default(),
+            anderson: Anderson::new(config_anderson),
             scratch: Scratch::default(),
             pool: Arc::new(pool),
             stage_dt: 0.0,
@@ -1248,6 +1254,8 @@ impl<const D: usize> Simulation<D> {
             sweeps += 1;
             let mut it = 0usize;
             let mut best = f64::INFINITY;
+            let mut last_res = f64::INFINITY;
+            self.anderson.reset();
             loop {
                 // q = q* − Δt²/2 M⁻¹ Gᵀ λ and its densities.
                 {
@@ -1301,9 +1309,14 @@ impl<const D: usize> Simulation<D> {
                 }
                 solver_it += self.newton_direction()?;
                 let scale = 2.0 / (dt * dt);
-                for (l, d) in lambda.iter_mut().zip(&self.scratch.delta) {
-                    *l += scale * d;
+                if res > last_res {
+                    self.anderson.reset();
                 }
+                last_res = res;
+                for d in self.scratch.delta.iter_mut() {
+                    *d *= scale;
+                }
+                self.anderson.step(lambda, &self.scratch.delta);
                 it += 1;
             }
             total_it += it as u32;
