@@ -380,7 +380,7 @@ impl Anderson {
 fn solve_small(a: &mut [f64], b: &mut [f64], k: usize) -> Option<()> {
     for c in 0..k {
         let p = (c..k).max_by(|&i, &j| a[i * k + c].abs().total_cmp(&a[j * k + c].abs()))?;
-        if !(a[p * k + c].abs() > 0.0) {
+        if a[p * k + c] == 0.0 || !a[p * k + c].is_finite() {
             return None;
         }
         if p != c {
