@@ -185,3 +185,13 @@ def test_fourth_order_composition_is_available_and_conserves() -> None:
     assert np.abs(h["momentum_x"]).max() < 1e-9
     with pytest.raises(ValueError, match="integrator"):
         standing_wave_simulation(spacing=0.1, dt=4e-3, integrator="euler")
+
+
+def test_time_reversal_retraces_the_trajectory() -> None:
+    sim = standing_wave_simulation(spacing=0.1, dt=4e-3)
+    q0 = sim.positions
+    sim.step(25)
+    assert np.abs(sim.positions - q0).max() > 1e-3
+    sim.reverse_momenta()
+    sim.step(25)
+    assert np.abs(sim.positions - q0).max() < 1e-9

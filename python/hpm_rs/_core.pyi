@@ -84,6 +84,8 @@ class Simulation:
     def rest_density(self) -> NDArray[np.float64]: ...
     def step(self, n: int = 1) -> None:
         """Advance ``n`` steps with the GIL released; Ctrl-C stops between steps."""
+    def reverse_momenta(self) -> None:
+        """Negate every momentum (time reversal: stepping on retraces the trajectory)."""
     def colour(self, points: ArrayLike) -> NDArray[np.float64]:
         """Kernel-smoothed fluid volume fraction ``sum_j V_j f(|x - q_j|)`` at ``points``."""
     def diagnostics(self) -> dict[str, NDArray[np.float64]]:
@@ -92,7 +94,11 @@ class Simulation:
     def clear_diagnostics(self) -> None: ...
     def timers(self) -> dict[str, float]:
         """Accumulated wall time per phase in seconds."""
-    def info(self) -> dict[str, object]: ...
+    def info(self) -> dict[str, object]:
+        """Parameters and counters: dim, spacing, support, support_radius, kernel, dt,
+        tolerance, free_surface, linear_solver, integrator, skin, threads, gravity,
+        n_particles, n_fluid, neighbor_rebuilds, factorizations, matrix_rows, matrix_nnz,
+        factor_nnz, box_lo, box_hi, periodic, and slab_thickness (3D slabs)."""
 
 def standing_wave(
     dim: int = 2,

@@ -432,6 +432,11 @@ impl Simulation {
         Ok(())
     }
 
+    /// Negate every momentum (time reversal; RATTLE then retraces its trajectory).
+    fn reverse_momenta(&mut self) {
+        with_sim_mut!(self, s => s.reverse_momenta())
+    }
+
     /// Kernel-smoothed fluid volume fraction at points (M, D).
     fn colour<'py>(
         &self,
