@@ -40,6 +40,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     if let Ok(v) = std::env::var("HPM_REFACTOR_CG") {
         cfg.refactor_cg = v.parse()?;
     }
+    if let Ok(v) = std::env::var("HPM_INTEGRATOR") {
+        cfg.integrator = hpm_core::Integrator::parse(&v)?;
+    }
     if let Ok(v) = std::env::var("HPM_ANDERSON") {
         cfg.anderson = v.parse()?;
     }
