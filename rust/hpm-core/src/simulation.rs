@@ -160,9 +160,10 @@ impl<const D: usize> Config<D> {
                 self.max_newton
             ));
         }
-        if !(self.skin.is_finite() && (0.0..=2.0).contains(&self.skin)) {
+        // A step must be able to move particles within the skin: it cannot be zero.
+        if !(self.skin.is_finite() && (0.02..=2.0).contains(&self.skin)) {
             return invalid(format!(
-                "skin must lie in [0, 2] support radii, got {}",
+                "skin must lie in [0.02, 2] support radii, got {}",
                 self.skin
             ));
         }
