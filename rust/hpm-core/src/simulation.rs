@@ -247,14 +247,27 @@ struct StageStats {
     rebuilt: bool,
 }
 
+/// The state of the fluid particles besides their positions.
+#[derive(Clone)]
+struct Dynamics<const D: usize> {
+    /// Momenta of the fluid particles.
+    p: Vec<Vector<D>>,
+    /// `λ^{n+1/2}` of the last step (Newton warm start).
+    lambda_half: Vec<f64>,
+    /// `λ^{n−3/2}`, for the extrapolated warm start.
+    lambda_half_prev: Vec<f64>,
+    /// `λ^{n}`: the pressure from the last momentum projection.
+    pressure: Vec<f64>,
+    /// `λ^{n−1}`.
+    pressure_prev: Vec<f64>,
+    /// Which constraints are active (all of them in the reference mode).
+    active: Vec<bool>,
+}
+
+/// What a composed step needs to roll back to.
 struct SavedState<const D: usize> {
     q: Vec<Vector<D>>,
-    p: Vec<Vector<D>>,
-    lambda_half: Vec<f64>,
-    lambda_half_prev: Vec<f64>,
-    pressure: Vec<f64>,
-    pressure_prev: Vec<f64>,
-    active: Vec<bool>,
+    dynamics: Dynamics<D>,
 }
 
 /// The preconditioner of the constraint solves.
@@ -302,17 +315,8 @@ pub struct Simulation<const D: usize> {
     order: Vec<usize>,
     /// Positions of all particles (fluid first, then walls).
     q: Vec<Vector<D>>,
-    /// Momenta of the fluid particles.
-    p: Vec<Vector<D>>,
-    /// `λ^{n+1/2}` of the last step (Newton warm start).
-    lambda_half: Vec<f64>,
-    /// `λ^{n−3/2}`, for the extrapolated warm start.
-    lambda_half_prev: Vec<f64>,
-    /// `λ^{n}`: the pressure from the last momentum projection.
-    pressure: Vec<f64>,
-    /// `λ^{n−1}`.
-    pressure_prev: Vec<f64>,
-    active: Vec<bool>,
+    /// Momenta, multipliers and the active set.
+    dynamics: Dynamics<D>,
     all_active: bool,
     step: u64,
     time: f64,
@@ -536,12 +540,14 @@ impl<const D: usize> Simulation<D> {
             model,
             order,
             q,
-            p,
-            lambda_half: vec![0.0; n_mobile],
-            lambda_half_prev: vec![0.0; n_mobile],
-            pressure: vec![0.0; n_mobile],
-            pressure_prev: vec![0.0; n_mobile],
-            active: vec![true; n_mobile],
+            dynamics: Dynamics {
+                p,
+                lambda_half: vec![0.0; n_mobile],
+                lambda_half_prev: vec![0.0; n_mobile],
+                pressure: vec![0.0; n_mobile],
+                pressure_prev: vec![0.0; n_mobile],
+                active: vec![true; n_mobile],
+            },
             all_active: true,
             step: 0,
             time: 0.0,
@@ -607,10 +613,10 @@ impl<const D: usize> Simulation<D> {
                     }
                 }
                 self.model.rho0 = vec![rest; nm];
-                for (a, &r) in self.active.iter_mut().zip(&rho) {
+                for (a, &r) in self.dynamics.active.iter_mut().zip(&rho) {
                     *a = r >= rest * (1.0 - self.config.tolerance);
                 }
-                self.all_active = self.active.iter().all(|&a| a);
+                self.all_active = self.dynamics.active.iter().all(|&a| a);
             }
         }
         let mut geom = std::mem::take(&mut self.geom);
@@ -621,7 +627,9 @@ impl<const D: usize> Simulation<D> {
         // Put the initial momenta on the tangent space (RATTLE's phase space T*M) …
         let dt = self.config.dt;
         let gravity = self.config.gravity;
-        let v: Vec<Vector<D>> = (0..nm).map(|i| self.p[i] / self.model.mass[i]).collect();
+        let v: Vec<Vector<D>> = (0..nm)
+            .map(|i| self.dynamics.p[i] / self.model.mass[i])
+            .collect();
         let mut b = vec![0.0; nm];
         self.model.gradient_times(&self.nl, &self.geom, &v, &mut b);
         self.mask(&mut b);
@@ -632,7 +640,7 @@ impl<const D: usize> Simulation<D> {
             self.model
                 .gradient_transpose(&self.nl, &self.geom, &mu, &mut f);
             for i in 0..nm {
-                self.p[i] -= f[i];
+                self.dynamics.p[i] -= f[i];
             }
         }
         // … and take the multiplier that keeps a half kick of gravity tangent as the
@@ -645,11 +653,11 @@ impl<const D: usize> Simulation<D> {
         self.mask(&mut b);
         let mut mu = vec![0.0; nm];
         self.projection_solve(false, &b, &mut mu)?;
-        self.pressure.copy_from_slice(&mu);
-        self.pressure_prev.copy_from_slice(&mu);
-        self.lambda_half.copy_from_slice(&mu);
-        self.lambda_half_prev.copy_from_slice(&mu);
-        let residual = rho_residual(&self.model, &self.geom.rho, &self.active);
+        self.dynamics.pressure.copy_from_slice(&mu);
+        self.dynamics.pressure_prev.copy_from_slice(&mu);
+        self.dynamics.lambda_half.copy_from_slice(&mu);
+        self.dynamics.lambda_half_prev.copy_from_slice(&mu);
+        let residual = rho_residual(&self.model, &self.geom.rho, &self.dynamics.active);
         let d = self.measure(&residual, 0, 0, 1, false);
         self.history.push(d);
         Ok(())
@@ -657,7 +665,7 @@ impl<const D: usize> Simulation<D> {
 
     fn mask(&self, b: &mut [f64]) {
         if !self.all_active {
-            for (x, &a) in b.iter_mut().zip(&self.active) {
+            for (x, &a) in b.iter_mut().zip(&self.dynamics.active) {
                 if !a {
                     *x = 0.0;
                 }
@@ -785,7 +793,14 @@ impl<const D: usize> Simulation<D> {
     ) -> Result<()> {
         let geom = if use_new { &self.geom_new } else { &self.geom };
         timed(&mut self.timers.assembly, || {
-            assemble_newton_matrix(&self.model, &self.nl, geom, &self.active, entry_col, matrix)
+            assemble_newton_matrix(
+                &self.model,
+                &self.nl,
+                geom,
+                &self.dynamics.active,
+                entry_col,
+                matrix,
+            )
         });
         let t0 = Instant::now();
         let res = chol.factor(matrix);
@@ -811,14 +826,14 @@ impl<const D: usize> Simulation<D> {
         let nm = self.model.n_mobile;
         if let Precond::Jacobi { inv_diag } = &mut self.precond {
             inv_diag.resize(nm, 0.0);
-            newton_diagonal(&self.model, &self.nl, geom, &self.active, inv_diag);
+            newton_diagonal(&self.model, &self.nl, geom, &self.dynamics.active, inv_diag);
             for d in inv_diag.iter_mut() {
                 *d = if *d > 0.0 { 1.0 / *d } else { 1.0 };
             }
         }
         let model = &self.model;
         let nl = &self.nl;
-        let active = &self.active;
+        let active = &self.dynamics.active;
         let all_active = self.all_active;
         let s = &mut self.scratch;
         let (op_vec, op_x) = (&mut s.op_vec, &mut s.op_x);
@@ -919,7 +934,7 @@ impl<const D: usize> Simulation<D> {
             Integrator::Yoshida4 => &YOSHIDA4,
         };
         let saved = (weights.len() > 1).then(|| self.save_state());
-        let saved_active = self.active.clone();
+        let saved_active = self.dynamics.active.clone();
         let mut total = StageStats::default();
         let mut out = Ok(());
         for &w in weights {
@@ -943,7 +958,7 @@ impl<const D: usize> Simulation<D> {
                 self.step += 1;
                 self.time = self.step as f64 * dt;
                 let t1 = Instant::now();
-                let residual = rho_residual(&self.model, &self.geom.rho, &self.active);
+                let residual = rho_residual(&self.model, &self.geom.rho, &self.dynamics.active);
                 let d = self.measure(
                     &residual,
                     total.newton,
@@ -959,9 +974,9 @@ impl<const D: usize> Simulation<D> {
                 // succeeds; a composition may have committed earlier stages.
                 if let Some(state) = saved {
                     pool.install(|| self.restore_state(state))?;
-                } else if self.active != saved_active {
-                    self.active = saved_active;
-                    self.all_active = self.active.iter().all(|&a| a);
+                } else if self.dynamics.active != saved_active {
+                    self.dynamics.active = saved_active;
+                    self.all_active = self.dynamics.active.iter().all(|&a| a);
                     self.refactor_due = true;
                 }
             }
@@ -973,25 +988,15 @@ impl<const D: usize> Simulation<D> {
     fn save_state(&self) -> SavedState<D> {
         SavedState {
             q: self.q[..self.model.n_mobile].to_vec(),
-            p: self.p.clone(),
-            lambda_half: self.lambda_half.clone(),
-            lambda_half_prev: self.lambda_half_prev.clone(),
-            pressure: self.pressure.clone(),
-            pressure_prev: self.pressure_prev.clone(),
-            active: self.active.clone(),
+            dynamics: self.dynamics.clone(),
         }
     }
 
     fn restore_state(&mut self, s: SavedState<D>) -> Result<()> {
         let nm = self.model.n_mobile;
         self.q[..nm].copy_from_slice(&s.q);
-        self.p = s.p;
-        self.lambda_half = s.lambda_half;
-        self.lambda_half_prev = s.lambda_half_prev;
-        self.pressure = s.pressure;
-        self.pressure_prev = s.pressure_prev;
-        self.active = s.active;
-        self.all_active = self.active.iter().all(|&a| a);
+        self.dynamics = s.dynamics;
+        self.all_active = self.dynamics.active.iter().all(|&a| a);
         self.rebuild_neighbors()?;
         let mut geom = std::mem::take(&mut self.geom);
         self.model
@@ -1045,7 +1050,9 @@ impl<const D: usize> Simulation<D> {
                 .q_star
                 .par_iter_mut()
                 .enumerate()
-                .for_each(|(i, qs)| *qs = self.q[i] + kick(&self.p[i], mass[i]) * (dt / mass[i]));
+                .for_each(|(i, qs)| {
+                    *qs = self.q[i] + kick(&self.dynamics.p[i], mass[i]) * (dt / mass[i])
+                });
         });
         // The lists must hold every pair that can come within the support during the step.
         let predicted = self.max_displacement(&self.scratch.q_star);
@@ -1071,7 +1078,7 @@ impl<const D: usize> Simulation<D> {
         // Warm start: linear extrapolation of the last two multipliers (O(Δt²) close).
         let mut lambda = std::mem::take(&mut self.scratch.lambda);
         for i in 0..nm {
-            lambda[i] = 2.0 * self.lambda_half[i] - self.lambda_half_prev[i];
+            lambda[i] = 2.0 * self.dynamics.lambda_half[i] - self.dynamics.lambda_half_prev[i];
         }
         let result = self.newton(&mut lambda);
         let (newton_iterations, mut solver_iterations, sweeps) = match result {
@@ -1107,7 +1114,7 @@ impl<const D: usize> Simulation<D> {
         timed(&mut self.timers.kicks, || {
             let s = &mut self.scratch;
             s.p_half.par_iter_mut().enumerate().for_each(|(i, ph)| {
-                *ph = kick(&self.p[i], mass[i]) - s.force[i] * (0.5 * dt);
+                *ph = kick(&self.dynamics.p[i], mass[i]) - s.force[i] * (0.5 * dt);
             });
         });
         // 4. Geometry at q^{n+1}, then the momentum projection for λ^{n+1}.
@@ -1123,7 +1130,7 @@ impl<const D: usize> Simulation<D> {
         self.geom_new = geom_new;
         let mut mu = std::mem::take(&mut self.scratch.mu);
         for i in 0..nm {
-            mu[i] = 2.0 * self.pressure[i] - self.pressure_prev[i];
+            mu[i] = 2.0 * self.dynamics.pressure[i] - self.dynamics.pressure_prev[i];
         }
         let mut projection_sweeps = 0;
         let mut projection_iterations = 0;
@@ -1157,12 +1164,12 @@ impl<const D: usize> Simulation<D> {
             // the particle may leave the surface; repeat until no multiplier is negative.
             let mut changed = false;
             for i in 0..nm {
-                if self.active[i] && mu[i] < 0.0 {
-                    self.active[i] = false;
+                if self.dynamics.active[i] && mu[i] < 0.0 {
+                    self.dynamics.active[i] = false;
                     changed = true;
                 }
             }
-            self.all_active = self.active.iter().all(|&a| a);
+            self.all_active = self.dynamics.active.iter().all(|&a| a);
             if !changed {
                 break Ok(());
             }
@@ -1211,12 +1218,18 @@ impl<const D: usize> Simulation<D> {
         for i in 0..nm {
             self.q[i] = dom.wrap(self.scratch.q_new[i]);
         }
-        std::mem::swap(&mut self.p, &mut self.scratch.p_new);
-        std::mem::swap(&mut self.lambda_half_prev, &mut self.lambda_half);
-        self.lambda_half.copy_from_slice(&lambda);
+        std::mem::swap(&mut self.dynamics.p, &mut self.scratch.p_new);
+        std::mem::swap(
+            &mut self.dynamics.lambda_half_prev,
+            &mut self.dynamics.lambda_half,
+        );
+        self.dynamics.lambda_half.copy_from_slice(&lambda);
         self.scratch.lambda = lambda;
-        std::mem::swap(&mut self.pressure_prev, &mut self.pressure);
-        self.pressure.copy_from_slice(&mu);
+        std::mem::swap(
+            &mut self.dynamics.pressure_prev,
+            &mut self.dynamics.pressure,
+        );
+        self.dynamics.pressure.copy_from_slice(&mu);
         self.scratch.mu = mu;
         std::mem::swap(&mut self.geom, &mut self.geom_new);
         if let Precond::Cholesky { age, .. } = &mut self.precond {
@@ -1246,7 +1259,7 @@ impl<const D: usize> Simulation<D> {
         let mut total_it = 0u32;
         let mut solver_it = 0u32;
         let mut sweeps = 0u32;
-        for (l, &a) in lambda.iter_mut().zip(&self.active) {
+        for (l, &a) in lambda.iter_mut().zip(&self.dynamics.active) {
             if !a || (unilateral && *l < 0.0) {
                 *l = 0.0;
             }
@@ -1278,7 +1291,7 @@ impl<const D: usize> Simulation<D> {
                     });
                 }
                 let model = &self.model;
-                let active = &self.active;
+                let active = &self.dynamics.active;
                 let s = &mut self.scratch;
                 let mut res = 0.0f64;
                 let mut finite = true;
@@ -1328,16 +1341,16 @@ impl<const D: usize> Simulation<D> {
             let mut changed = false;
             for i in 0..nm {
                 let r = 1.0 - self.model.rho0[i] / self.scratch.rho[i];
-                if self.active[i] && lambda[i] < 0.0 {
-                    self.active[i] = false;
+                if self.dynamics.active[i] && lambda[i] < 0.0 {
+                    self.dynamics.active[i] = false;
                     lambda[i] = 0.0;
                     changed = true;
-                } else if !self.active[i] && r > tol {
-                    self.active[i] = true;
+                } else if !self.dynamics.active[i] && r > tol {
+                    self.dynamics.active[i] = true;
                     changed = true;
                 }
             }
-            self.all_active = self.active.iter().all(|&a| a);
+            self.all_active = self.dynamics.active.iter().all(|&a| a);
             if !changed {
                 return Ok((total_it, solver_it, sweeps));
             }
@@ -1374,7 +1387,7 @@ impl<const D: usize> Simulation<D> {
         // Sequential sums in index order: independent of the thread count.
         for i in 0..nm {
             let m = self.model.mass[i];
-            let p = &self.p[i];
+            let p = &self.dynamics.p[i];
             let q = &self.q[i];
             ek += p.norm_squared() / (2.0 * m);
             ep -= m * g.dot(q);
@@ -1411,11 +1424,15 @@ impl<const D: usize> Simulation<D> {
     /// pressure is even under time reversal). RATTLE is time-reversible, so stepping on
     /// retraces the trajectory up to the Newton tolerance.
     pub fn reverse_momenta(&mut self) {
-        for p in self.p.iter_mut() {
+        for p in self.dynamics.p.iter_mut() {
             *p = -*p;
         }
-        self.lambda_half_prev.copy_from_slice(&self.lambda_half);
-        self.pressure_prev.copy_from_slice(&self.pressure);
+        self.dynamics
+            .lambda_half_prev
+            .copy_from_slice(&self.dynamics.lambda_half);
+        self.dynamics
+            .pressure_prev
+            .copy_from_slice(&self.dynamics.pressure);
     }
 
     // ---- accessors -------------------------------------------------------------------
@@ -1475,14 +1492,14 @@ impl<const D: usize> Simulation<D> {
     }
     /// Fluid momenta in internal order.
     pub fn momenta_internal(&self) -> &[Vector<D>] {
-        &self.p
+        &self.dynamics.p
     }
     pub fn masses_internal(&self) -> &[f64] {
         &self.model.mass
     }
     /// Pressure `λ^{n}` of the fluid particles, internal order.
     pub fn pressure_internal(&self) -> &[f64] {
-        &self.pressure
+        &self.dynamics.pressure
     }
     /// Density `ρ_i` of the fluid particles, internal order.
     pub fn density_internal(&self) -> &[f64] {
@@ -1494,7 +1511,7 @@ impl<const D: usize> Simulation<D> {
     }
     /// Constraint activity, internal order.
     pub fn active_internal(&self) -> &[bool] {
-        &self.active
+        &self.dynamics.active
     }
 
     /// Values of a user-ordered per-particle quantity: `fluid` for fluid particles,
@@ -1521,7 +1538,7 @@ impl<const D: usize> Simulation<D> {
     /// Velocities in the user's order (walls zero).
     pub fn velocities(&self) -> Vec<Vector<D>> {
         let v: Vec<Vector<D>> = (0..self.model.n_mobile)
-            .map(|i| self.p[i] / self.model.mass[i])
+            .map(|i| self.dynamics.p[i] / self.model.mass[i])
             .collect();
         self.gather_user(&v, Vector::<D>::zeros())
     }
