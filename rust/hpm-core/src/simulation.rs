@@ -20,7 +20,9 @@ use crate::fluid::{
 };
 use crate::kernel::{Kernel, KernelKind};
 use crate::neighbors::NeighborList;
-use crate::solver::{Anderson, Cholesky, LinearSolverKind, Pcg, Stopping, SymmetricMatrix};
+use crate::solver::{
+    Anderson, Bicgstab, Cholesky, LinearSolverKind, Pcg, Stopping, SymmetricMatrix,
+};
 use crate::Vector;
 use faer::Par;
 use rayon::prelude::*;
@@ -91,6 +93,8 @@ pub struct Config<const D: usize> {
     pub integrator: Integrator,
     /// Anderson-acceleration window of the Newton iteration (0: plain quasi-Newton).
     pub anderson: usize,
+    /// Newton iterations after which the exact (nonsymmetric) Jacobian is used.
+    pub exact_newton_after: usize,
 }
 
 impl<const D: usize> Config<D> {
@@ -116,6 +120,7 @@ impl<const D: usize> Config<D> {
             refactor_max_age: 200,
             integrator: Integrator::Rattle,
             anderson: 4,
+            exact_newton_after: 10,
             threads: 0,
         }
     }
@@ -328,6 +333,7 @@ pub struct Simulation<const D: usize> {
     precond: Precond,
     refactor_due: bool,
     pcg: Pcg,
+    bicgstab: Bicgstab,
     anderson: Anderson,
     scratch: Scratch<D>,
     pool: Arc<rayon::ThreadPool>,
@@ -348,12 +354,15 @@ fn check_finite<const D: usize>(v: &[Vector<D>], what: &str, order: &[usize]) ->
     Ok(())
 }
 
-/// `out = A x` with `A = P G M⁻¹ Gᵀ P + (I − P)`, `P` the active-constraint mask.
+/// `out = A x` with `A = P G_left M⁻¹ Gᵀ P + (I − P)`, `P` the active-constraint mask,
+/// `G` at the configuration of `geom` and `G_left` at that of `geom_left` (the same for the
+/// symmetric matrix; `G(q_k)` for the exact Newton Jacobian).
 #[allow(clippy::too_many_arguments)]
 fn apply_constraint_matrix<const D: usize>(
     model: &FluidModel<D>,
     nl: &NeighborList,
     geom: &Geometry<D>,
+    geom_left: &Geometry<D>,
     active: &[bool],
     all_active: bool,
     x: &[f64],
@@ -376,7 +385,7 @@ fn apply_constraint_matrix<const D: usize>(
     tmp.par_iter_mut()
         .zip(model.mass.par_iter())
         .for_each(|(t, m)| *t /= *m);
-    model.gradient_times(nl, geom, tmp, out);
+    model.gradient_times(nl, geom_left, tmp, out);
     if !all_active {
         for i in 0..nm {
             if !active[i] {
@@ -559,6 +568,7 @@ impl<const D: usize> Simulation<D> {
             precond: Precond::Empty,
             refactor_due: true,
             pcg: Pcg::default(),
+            bicgstab: Bicgstab::default(),
             anderson: Anderson::new(config_anderson),
             scratch: Scratch::default(),
             pool: Arc::new(pool),
@@ -840,7 +850,9 @@ impl<const D: usize> Simulation<D> {
         let precond = &mut self.precond;
         let result = self.pcg.solve(
             |v, out| {
-                apply_constraint_matrix(model, nl, geom, active, all_active, v, out, op_vec, op_x)
+                apply_constraint_matrix(
+                    model, nl, geom, geom, active, all_active, v, out, op_vec, op_x,
+                )
             },
             |r, z| match precond {
                 Precond::Cholesky { chol, .. } => {
@@ -895,11 +907,71 @@ impl<const D: usize> Simulation<D> {
         self.pcg_solve(use_new, b, x, tol, abs_tol)
     }
 
-    /// One Newton update direction `δ ≈ A(qⁿ)⁻¹ g`.
-    fn newton_direction(&mut self) -> Result<u32> {
+    /// An exact Newton direction: `G(q_k) M⁻¹ G(qⁿ)ᵀ δ = g` by BiCGSTAB to a relative 1e-3,
+    /// preconditioned by the kept factor. Used when the quasi-Newton iteration is slow.
+    fn exact_newton_direction(&mut self, rhs: &[f64], delta: &mut [f64]) -> Result<u32> {
+        let t0 = Instant::now();
+        let mut geom_k = std::mem::take(&mut self.geom_new);
+        self.model
+            .geometry(&self.scratch.q_new, &self.nl, &self.slot_owner, &mut geom_k);
+        let model = &self.model;
+        let nl = &self.nl;
+        let geom = &self.geom;
+        let active = &self.dynamics.active;
+        let all_active = self.all_active;
+        let s = &mut self.scratch;
+        let (op_vec, op_x) = (&mut s.op_vec, &mut s.op_x);
+        delta.iter_mut().for_each(|d| *d = 0.0);
+        let result = match &mut self.precond {
+            Precond::Cholesky { chol, .. } => self.bicgstab.solve(
+                |v, out| {
+                    apply_constraint_matrix(
+                        model, nl, geom, &geom_k, active, all_active, v, out, op_vec, op_x,
+                    )
+                },
+                |r, z| {
+                    z.copy_from_slice(r);
+                    chol.solve_in_place(z);
+                    if !all_active {
+                        for i in 0..z.len() {
+                            if !active[i] {
+                                z[i] = r[i];
+                            }
+                        }
+                    }
+                },
+                rhs,
+                delta,
+                Stopping {
+                    relative: 1e-3,
+                    max_abs: 0.0,
+                    max_iterations: 100,
+                },
+            ),
+            _ => Err("exact Newton needs the Cholesky preconditioner".into()),
+        };
+        self.geom_new = geom_k;
+        self.timers.solves += t0.elapsed().as_secs_f64();
+        result
+            .map(|it| 2 * it as u32)
+            .map_err(|reason| HpmError::LinearSolver {
+                step: self.step + 1,
+                reason,
+            })
+    }
+
+    /// One Newton update direction `δ ≈ A(qⁿ)⁻¹ g` (or the exact one when `exact`).
+    fn newton_direction(&mut self, exact: bool) -> Result<u32> {
         let rhs = std::mem::take(&mut self.scratch.rhs);
         let mut delta = std::mem::take(&mut self.scratch.delta);
-        let out = if let Precond::Cholesky { chol, .. } = &mut self.precond {
+        let exact_out = if exact && matches!(self.precond, Precond::Cholesky { .. }) {
+            Some(self.exact_newton_direction(&rhs, &mut delta))
+        } else {
+            None
+        };
+        let out = if let Some(Ok(it)) = exact_out {
+            Ok(it)
+        } else if let Precond::Cholesky { chol, .. } = &mut self.precond {
             let t0 = Instant::now();
             delta.copy_from_slice(&rhs);
             chol.solve_in_place(&mut delta);
@@ -1321,16 +1393,24 @@ impl<const D: usize> Simulation<D> {
                         tolerance: tol,
                     });
                 }
-                solver_it += self.newton_direction()?;
+                // Quasi-Newton with Anderson mixing first; exact Newton once it is slow.
+                let exact = it >= self.config.exact_newton_after;
+                solver_it += self.newton_direction(exact)?;
                 let scale = 2.0 / (dt * dt);
-                if res > last_res {
+                if res > last_res || exact {
                     self.anderson.reset();
                 }
                 last_res = res;
                 for d in self.scratch.delta.iter_mut() {
                     *d *= scale;
                 }
-                self.anderson.step(lambda, &self.scratch.delta);
+                if exact {
+                    for (l, d) in lambda.iter_mut().zip(&self.scratch.delta) {
+                        *l += d;
+                    }
+                } else {
+                    self.anderson.step(lambda, &self.scratch.delta);
+                }
                 it += 1;
             }
             total_it += it as u32;

@@ -280,6 +280,112 @@ impl Pcg {
     }
 }
 
+/// Preconditioned BiCGSTAB (right preconditioning) for the nonsymmetric exact Newton
+/// Jacobian `G(q_k) M⁻¹ G(qⁿ)ᵀ`; reusable scratch, deterministic reductions.
+#[derive(Default)]
+pub struct Bicgstab {
+    r: Vec<f64>,
+    r_hat: Vec<f64>,
+    p: Vec<f64>,
+    v: Vec<f64>,
+    s: Vec<f64>,
+    t: Vec<f64>,
+    p_hat: Vec<f64>,
+    s_hat: Vec<f64>,
+}
+
+impl Bicgstab {
+    /// Solves `A x = b` from the guess in `x`; stops as [`Pcg::solve`] does.
+    pub fn solve(
+        &mut self,
+        mut apply: impl FnMut(&[f64], &mut [f64]),
+        mut precond: impl FnMut(&[f64], &mut [f64]),
+        b: &[f64],
+        x: &mut [f64],
+        stop: Stopping,
+    ) -> Result<usize, String> {
+        let n = b.len();
+        for v in [
+            &mut self.r,
+            &mut self.r_hat,
+            &mut self.p,
+            &mut self.v,
+            &mut self.s,
+            &mut self.t,
+            &mut self.p_hat,
+            &mut self.s_hat,
+        ] {
+            v.resize(n, 0.0);
+        }
+        let bnorm = dot(b, b).sqrt();
+        if bnorm == 0.0 {
+            x.iter_mut().for_each(|v| *v = 0.0);
+            return Ok(0);
+        }
+        let target = stop.relative * bnorm;
+        apply(x, &mut self.t);
+        for i in 0..n {
+            self.r[i] = b[i] - self.t[i];
+        }
+        self.r_hat.copy_from_slice(&self.r);
+        self.p.iter_mut().for_each(|v| *v = 0.0);
+        self.v.iter_mut().for_each(|v| *v = 0.0);
+        let (mut rho, mut alpha, mut omega) = (1.0f64, 1.0f64, 1.0f64);
+        for it in 1..=stop.max_iterations {
+            let rho_new = dot(&self.r_hat, &self.r);
+            if rho_new == 0.0 || !rho_new.is_finite() || omega == 0.0 {
+                return Err(format!("BiCGSTAB breakdown at iteration {it}"));
+            }
+            let beta = (rho_new / rho) * (alpha / omega);
+            rho = rho_new;
+            for i in 0..n {
+                self.p[i] = self.r[i] + beta * (self.p[i] - omega * self.v[i]);
+            }
+            precond(&self.p, &mut self.p_hat);
+            apply(&self.p_hat, &mut self.v);
+            let rv = dot(&self.r_hat, &self.v);
+            if rv == 0.0 || !rv.is_finite() {
+                return Err(format!("BiCGSTAB breakdown at iteration {it}"));
+            }
+            alpha = rho / rv;
+            for i in 0..n {
+                self.s[i] = self.r[i] - alpha * self.v[i];
+            }
+            if dot(&self.s, &self.s).sqrt() <= target {
+                for i in 0..n {
+                    x[i] += alpha * self.p_hat[i];
+                }
+                return Ok(it);
+            }
+            precond(&self.s, &mut self.s_hat);
+            apply(&self.s_hat, &mut self.t);
+            let tt = dot(&self.t, &self.t);
+            omega = if tt > 0.0 {
+                dot(&self.t, &self.s) / tt
+            } else {
+                0.0
+            };
+            for i in 0..n {
+                x[i] += alpha * self.p_hat[i] + omega * self.s_hat[i];
+                self.r[i] = self.s[i] - omega * self.t[i];
+            }
+            let rn = dot(&self.r, &self.r).sqrt();
+            if !rn.is_finite() {
+                return Err(format!(
+                    "BiCGSTAB produced a non-finite residual at iteration {it}"
+                ));
+            }
+            if rn <= target {
+                return Ok(it);
+            }
+        }
+        Err(format!(
+            "BiCGSTAB did not reach relative residual {:.1e} in {} iterations",
+            stop.relative, stop.max_iterations
+        ))
+    }
+}
+
 /// Anderson acceleration (type II, window `m`) of a fixed-point iteration
 /// `x ← x + f(x)`: the quasi-Newton iteration for the multipliers converges linearly, and
 /// mixing the last few corrections removes most of the slow components. Buffers are kept
@@ -503,6 +609,38 @@ mod tests {
             accelerated * 5 < plain,
             "{accelerated} vs {plain} iterations"
         );
+    }
+
+    #[test]
+    fn bicgstab_solves_a_nonsymmetric_system() {
+        // Tridiagonal, nonsymmetric, diagonally dominant.
+        let n = 100;
+        let apply = |x: &[f64], y: &mut [f64]| {
+            for i in 0..n {
+                let left = if i > 0 { x[i - 1] } else { 0.0 };
+                let right = if i + 1 < n { x[i + 1] } else { 0.0 };
+                y[i] = 3.0 * x[i] - 1.5 * left - 0.5 * right;
+            }
+        };
+        let x_true: Vec<f64> = (0..n).map(|i| (i as f64 * 0.21).sin()).collect();
+        let mut b = vec![0.0; n];
+        apply(&x_true, &mut b);
+        let mut x = vec![0.0; n];
+        let stop = Stopping {
+            relative: 1e-12,
+            max_abs: 0.0,
+            max_iterations: 500,
+        };
+        let it = Bicgstab::default()
+            .solve(apply, |r, z| z.copy_from_slice(r), &b, &mut x, stop)
+            .unwrap();
+        assert!(it > 0);
+        let err = x
+            .iter()
+            .zip(&x_true)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        assert!(err < 1e-9, "error {err}");
     }
 
     #[test]
