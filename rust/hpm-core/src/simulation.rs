@@ -310,6 +310,7 @@ struct Scratch<const D: usize> {
     velocity: Vec<Vector<D>>,
     op_vec: Vec<Vector<D>>,
     op_x: Vec<f64>,
+    saved_active: Vec<bool>,
 }
 
 /// The simulation: state, model, neighbour lists, linear solver and diagnostics.
@@ -390,6 +391,19 @@ fn apply_constraint_matrix<const D: usize>(
         for i in 0..nm {
             if !active[i] {
                 out[i] = x[i];
+            }
+        }
+    }
+}
+
+/// `z = L⁻ᵀ L⁻¹ r` with the kept factor; inactive constraints pass through (identity rows).
+fn apply_factor(chol: &mut Cholesky, active: &[bool], all_active: bool, r: &[f64], z: &mut [f64]) {
+    z.copy_from_slice(r);
+    chol.solve_in_place(z);
+    if !all_active {
+        for i in 0..z.len() {
+            if !active[i] {
+                z[i] = r[i];
             }
         }
     }
@@ -855,17 +869,7 @@ impl<const D: usize> Simulation<D> {
                 )
             },
             |r, z| match precond {
-                Precond::Cholesky { chol, .. } => {
-                    z.copy_from_slice(r);
-                    chol.solve_in_place(z);
-                    if !all_active {
-                        for i in 0..z.len() {
-                            if !active[i] {
-                                z[i] = r[i];
-                            }
-                        }
-                    }
-                }
+                Precond::Cholesky { chol, .. } => apply_factor(chol, active, all_active, r, z),
                 Precond::Jacobi { inv_diag } => {
                     z.iter_mut()
                         .zip(r)
@@ -929,17 +933,7 @@ impl<const D: usize> Simulation<D> {
                         model, nl, geom, &geom_k, active, all_active, v, out, op_vec, op_x,
                     )
                 },
-                |r, z| {
-                    z.copy_from_slice(r);
-                    chol.solve_in_place(z);
-                    if !all_active {
-                        for i in 0..z.len() {
-                            if !active[i] {
-                                z[i] = r[i];
-                            }
-                        }
-                    }
-                },
+                |r, z| apply_factor(chol, active, all_active, r, z),
                 rhs,
                 delta,
                 Stopping {
@@ -1006,7 +1000,10 @@ impl<const D: usize> Simulation<D> {
             Integrator::Yoshida4 => &YOSHIDA4,
         };
         let saved = (weights.len() > 1).then(|| self.save_state());
-        let saved_active = self.dynamics.active.clone();
+        // Reused buffer: the active set to fall back to if the step fails.
+        let mut saved_active = std::mem::take(&mut self.scratch.saved_active);
+        saved_active.clear();
+        saved_active.extend_from_slice(&self.dynamics.active);
         let mut total = StageStats::default();
         let mut out = Ok(());
         for &w in weights {
@@ -1047,12 +1044,13 @@ impl<const D: usize> Simulation<D> {
                 if let Some(state) = saved {
                     pool.install(|| self.restore_state(state))?;
                 } else if self.dynamics.active != saved_active {
-                    self.dynamics.active = saved_active;
+                    self.dynamics.active.copy_from_slice(&saved_active);
                     self.all_active = self.dynamics.active.iter().all(|&a| a);
                     self.refactor_due = true;
                 }
             }
         }
+        self.scratch.saved_active = saved_active;
         self.timers.total += t0.elapsed().as_secs_f64();
         out
     }

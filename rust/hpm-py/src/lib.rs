@@ -311,39 +311,26 @@ impl Simulation {
             integrator,
         };
         let walls = planar_walls.unwrap_or_default();
+        macro_rules! build_dim {
+            ($d:literal, $variant:ident) => {
+                Inner::$variant(Box::new(build::<$d>(
+                    &positions,
+                    &velocities,
+                    masses,
+                    kinds_v,
+                    volumes,
+                    box_lo,
+                    box_hi,
+                    periodic,
+                    gravity,
+                    walls,
+                    cfg,
+                )?))
+            };
+        }
         let inner = match dim {
-            2 => {
-                let s = build::<2>(
-                    &positions,
-                    &velocities,
-                    masses,
-                    kinds_v,
-                    volumes,
-                    box_lo,
-                    box_hi,
-                    periodic,
-                    gravity,
-                    walls,
-                    cfg,
-                )?;
-                Inner::D2(Box::new(s))
-            }
-            3 => {
-                let s = build::<3>(
-                    &positions,
-                    &velocities,
-                    masses,
-                    kinds_v,
-                    volumes,
-                    box_lo,
-                    box_hi,
-                    periodic,
-                    gravity,
-                    walls,
-                    cfg,
-                )?;
-                Inner::D3(Box::new(s))
-            }
+            2 => build_dim!(2, D2),
+            3 => build_dim!(3, D3),
             other => {
                 return Err(PyValueError::new_err(format!(
                     "positions must have 2 or 3 columns (the dimension), got {other}"
