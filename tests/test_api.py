@@ -83,6 +83,7 @@ def test_non_contiguous_and_integer_inputs_are_accepted() -> None:
         ({"kernel": "mps"}, "kernel"),
         ({"free_surface": "maybe"}, "free-surface"),
         ({"linear_solver": "lu"}, "linear solver"),
+        ({"ordering": "metis"}, "factor ordering"),
         ({"gravity": [0.0]}, "gravity"),
         ({"periodic": [True, False]}, "box_lo"),
     ],
@@ -202,6 +203,22 @@ def test_fourth_order_composition_is_available_and_conserves() -> None:
     assert np.abs(h["momentum_x"]).max() < 1e-9
     with pytest.raises(ValueError, match="integrator"):
         standing_wave_simulation(spacing=0.1, dt=4e-3, integrator="euler")
+
+
+def test_factor_orderings_give_one_trajectory_and_nested_dissection_fills_less() -> None:
+    # The ordering changes the factor, not the solution: both runs satisfy the constraints
+    # to the Newton tolerance, so they agree far below the particle spacing.
+    runs = {}
+    for ordering in ("nested-dissection", "amd"):
+        sim = standing_wave_simulation(spacing=0.04, dt=2e-3, ordering=ordering)
+        sim.step(20)
+        info = sim.info()
+        assert info["ordering"] == ordering
+        assert sim.diagnostics()["residual_max"].max() <= 1e-10
+        runs[ordering] = (sim.positions, int(info["factor_nnz"]))
+    (q_nd, nnz_nd), (q_amd, nnz_amd) = runs["nested-dissection"], runs["amd"]
+    assert np.abs(q_nd - q_amd).max() < 1e-6 * 0.04
+    assert nnz_nd < nnz_amd
 
 
 def test_time_reversal_retraces_the_trajectory() -> None:

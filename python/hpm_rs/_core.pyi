@@ -55,6 +55,7 @@ class Simulation:
         volumes: ArrayLike | None = None,
         planar_walls: Sequence[tuple[int, float, int, int]] | None = None,
         integrator: str = "rattle",
+        ordering: str = "nested-dissection",
     ) -> None: ...
     @property
     def dim(self) -> int: ...
@@ -101,7 +102,7 @@ class Simulation:
         """Accumulated wall time per phase in seconds."""
     def info(self) -> dict[str, object]:
         """Parameters and counters: dim, spacing, support, support_radius, kernel, dt,
-        tolerance, free_surface, linear_solver, integrator, skin, threads, gravity,
+        tolerance, free_surface, linear_solver, ordering, integrator, skin, threads, gravity,
         n_particles, n_fluid, neighbor_rebuilds, factorizations, matrix_rows, matrix_nnz,
         factor_nnz, box_lo, box_hi, periodic, and slab_thickness (3D slabs)."""
 

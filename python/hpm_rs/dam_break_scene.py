@@ -142,6 +142,7 @@ class DamBreak(FluidSceneSpec):
             support=p["support"],
             linear_solver=p["solver"],
             integrator=p["integrator"],
+            ordering=p.get("ordering", "nested-dissection"),
             tolerance=p["tolerance"],
             threads=p.get("threads", 0),
             depth=p.get("depth"),

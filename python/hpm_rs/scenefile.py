@@ -358,6 +358,7 @@ SOLVER_KEYS: dict[str, Check] = {
     "kernel": choice("wendland_c2", "wendland_c4", "quintic"),
     "support": positive,
     "linear_solver": choice("cholesky", "cg"),
+    "ordering": choice("nested-dissection", "amd"),
     "integrator": choice("rattle", "yoshida4"),
     "tolerance": positive,
 }
@@ -366,6 +367,7 @@ SOLVER_DEFAULTS = {
     "kernel": "wendland_c2",
     "support": 2.5,
     "linear_solver": "cholesky",
+    "ordering": "nested-dissection",
     "integrator": "rattle",
     "tolerance": 1e-10,
 }
@@ -700,6 +702,7 @@ class FileScene(runner.SceneSpec):
             kernel=params["kernel"],
             support=float(params["support"]),
             linear_solver=params["linear_solver"],
+            ordering=params.get("ordering", "nested-dissection"),
             integrator=params["integrator"],
             tolerance=float(params["tolerance"]),
             threads=int(params.get("threads", 0)),

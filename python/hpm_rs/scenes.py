@@ -41,6 +41,7 @@ def standing_wave_simulation(
     density: float = 1000.0,
     slab_layers: int = 8,
     integrator: str = "rattle",
+    ordering: str = "nested-dissection",
     tolerance: float = 1e-10,
 ) -> _core.Simulation:
     """The paper's standing wave (Suzuki & Koshizuka, §3(1)) as a simulation.
@@ -104,6 +105,7 @@ def standing_wave_simulation(
         threads=threads,
         planar_walls=planar_walls,
         integrator=integrator,
+        ordering=ordering,
         tolerance=tolerance,
     )
 
@@ -123,6 +125,7 @@ def particle_simulation(
     support: float = 2.5,
     linear_solver: str = "cholesky",
     integrator: str = "rattle",
+    ordering: str = "nested-dissection",
     tolerance: float = 1e-10,
     threads: int = 0,
 ) -> _core.Simulation:
@@ -150,6 +153,7 @@ def particle_simulation(
         volumes=particles.volumes,
         planar_walls=None if planar_walls is None else list(planar_walls),
         integrator=integrator,
+        ordering=ordering,
         tolerance=tolerance,
     )
 
@@ -204,6 +208,7 @@ def dam_break_simulation(
     support: float = 2.5,
     linear_solver: str = "cholesky",
     integrator: str = "rattle",
+    ordering: str = "nested-dissection",
     tolerance: float = 1e-10,
     threads: int = 0,
     depth: float | None = None,
@@ -232,6 +237,7 @@ def dam_break_simulation(
         support=support,
         linear_solver=linear_solver,
         integrator=integrator,
+        ordering=ordering,
         tolerance=tolerance,
         threads=threads,
     )

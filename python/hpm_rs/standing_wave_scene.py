@@ -39,6 +39,7 @@ FLUID_DEFAULTS: dict[str, Any] = {
     "kernel": "wendland_c2",
     "support": 2.5,
     "solver": "cholesky",
+    "ordering": "nested-dissection",
     "integrator": "rattle",
     "tolerance": 1e-10,
 }
@@ -71,6 +72,12 @@ def add_fluid_arguments(
         "--solver", choices=("cholesky", "cg"), default=d["solver"], help="linear solver"
     )
     parser.add_argument(
+        "--ordering",
+        choices=("nested-dissection", "amd"),
+        default=d["ordering"],
+        help=f"fill-reducing ordering of the Cholesky factor ({d['ordering']})",
+    )
+    parser.add_argument(
         "--integrator",
         choices=("rattle", "yoshida4"),
         default=d["integrator"],
@@ -91,6 +98,7 @@ def fluid_parameters(args: argparse.Namespace) -> dict[str, Any]:
         "kernel": args.kernel,
         "support": args.support,
         "solver": args.solver,
+        "ordering": args.ordering,
         "integrator": args.integrator,
         "tolerance": args.tolerance,
     }
@@ -165,6 +173,7 @@ class StandingWave(FluidSceneSpec):
             walls=p["walls"],
             slab_layers=p["slab_layers"],
             integrator=p["integrator"],
+            ordering=p.get("ordering", "nested-dissection"),
             tolerance=p["tolerance"],
         )
 

@@ -46,6 +46,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     if let Ok(v) = std::env::var("HPM_ANDERSON") {
         cfg.anderson = v.parse()?;
     }
+    if let Ok(v) = std::env::var("HPM_ORDERING") {
+        cfg.ordering = hpm_core::FactorOrdering::parse(&v)?;
+    }
     if let Ok(v) = std::env::var("HPM_SKIN") {
         cfg.skin = v.parse()?;
     }

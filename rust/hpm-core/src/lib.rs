@@ -15,6 +15,7 @@ pub mod error;
 pub mod fluid;
 pub mod kernel;
 pub mod neighbors;
+pub mod ordering;
 pub mod scenes;
 pub mod simulation;
 pub mod solver;
@@ -29,4 +30,4 @@ pub use kernel::{Kernel, KernelKind};
 pub use simulation::{
     Checkpoint, Config, FactorCheckpoint, FreeSurface, Integrator, Kind, ParticleInput, Simulation,
 };
-pub use solver::LinearSolverKind;
+pub use solver::{FactorOrdering, LinearSolverKind};

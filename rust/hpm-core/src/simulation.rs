@@ -20,8 +20,9 @@ use crate::fluid::{
 };
 use crate::kernel::{Kernel, KernelKind};
 use crate::neighbors::NeighborList;
+use crate::ordering::{self, nested_dissection};
 use crate::solver::{
-    Anderson, Bicgstab, Cholesky, LinearSolverKind, Pcg, Stopping, SymmetricMatrix,
+    Anderson, Bicgstab, Cholesky, FactorOrdering, LinearSolverKind, Pcg, Stopping, SymmetricMatrix,
 };
 use crate::Vector;
 use faer::Par;
@@ -87,6 +88,8 @@ pub struct Config<const D: usize> {
     /// Rest density for the unilateral mode (default: the largest initial fluid density).
     pub rest_density: Option<f64>,
     pub linear_solver: LinearSolverKind,
+    /// Fill-reducing ordering of the Cholesky factor.
+    pub ordering: FactorOrdering,
     /// Verlet skin as a fraction of the support radius.
     pub skin: f64,
     /// Relative tolerance of the momentum-projection solve (PCG).
@@ -123,6 +126,7 @@ impl<const D: usize> Config<D> {
             free_surface: FreeSurface::Reference,
             rest_density: None,
             linear_solver: LinearSolverKind::Cholesky,
+            ordering: FactorOrdering::NestedDissection,
             skin: 0.3,
             projection_tolerance: 1e-12,
             newton_cg_tolerance: 1e-3,
@@ -880,11 +884,22 @@ impl<const D: usize> Simulation<D> {
             let len = matrix.col_ptr[c + 1] - matrix.col_ptr[c];
             entry_col.extend(std::iter::repeat_n(c as u32, len));
         }
-        let chol =
-            Cholesky::analyse(&matrix, Par::Seq).map_err(|reason| HpmError::LinearSolver {
+        let order = match self.config.ordering {
+            FactorOrdering::Amd => None,
+            FactorOrdering::NestedDissection => Some(nested_dissection(
+                matrix.n,
+                &matrix.col_ptr,
+                &matrix.row_idx,
+                &self.q[..self.model.n_mobile],
+                ordering::DEFAULT_LEAF,
+            )),
+        };
+        let chol = Cholesky::analyse(&matrix, Par::Seq, order.as_deref()).map_err(|reason| {
+            HpmError::LinearSolver {
                 step: self.step + 1,
                 reason,
-            })?;
+            }
+        })?;
         self.timers.symbolic_analysis += t0.elapsed().as_secs_f64();
         Ok((Box::new(chol), matrix, entry_col))
     }

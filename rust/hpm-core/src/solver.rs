@@ -2,8 +2,8 @@
 //! momentum-projection matrix of RATTLE) through faer.
 //!
 //! Two solvers share one matrix storage:
-//! - [`Cholesky`]: faer's sparse `LLᵀ` (AMD ordering, simplicial or supernodal chosen by
-//!   faer), with the symbolic analysis done once per sparsity pattern and only the
+//! - [`Cholesky`]: faer's sparse `LLᵀ` (AMD or a given ordering, e.g. geometric nested
+//!   dissection; simplicial or supernodal chosen by faer), with the symbolic analysis done once per sparsity pattern and only the
 //!   numeric factorisation repeated;
 //! - [`Pcg`]: preconditioned conjugate gradients on a matrix-free operator with
 //!   deterministic (fixed-order) reductions; preconditioned by a lagged Cholesky factor
@@ -12,6 +12,7 @@
 use crate::error::HpmError;
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::llt::factor::LltRegularization;
+use faer::perm::PermRef;
 use faer::sparse::linalg::cholesky::{
     factorize_symbolic_cholesky, CholeskySymbolicParams, LltRef, SymbolicCholesky,
     SymmetricOrdering,
@@ -96,6 +97,33 @@ impl LinearSolverKind {
     }
 }
 
+/// Fill-reducing ordering of the sparse Cholesky factor.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FactorOrdering {
+    /// faer's approximate minimum degree.
+    Amd,
+    /// Geometric nested dissection on the particle positions (`crate::ordering`).
+    NestedDissection,
+}
+
+impl FactorOrdering {
+    pub fn parse(name: &str) -> Result<Self, HpmError> {
+        match name {
+            "amd" => Ok(Self::Amd),
+            "nd" | "nested-dissection" | "nested_dissection" => Ok(Self::NestedDissection),
+            other => Err(HpmError::InvalidInput(format!(
+                "unknown factor ordering {other:?}; expected \"amd\" or \"nested-dissection\""
+            ))),
+        }
+    }
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Amd => "amd",
+            Self::NestedDissection => "nested-dissection",
+        }
+    }
+}
+
 /// Sparse Cholesky with reusable symbolic analysis.
 pub struct Cholesky {
     symbolic: SymbolicCholesky<usize>,
@@ -108,12 +136,34 @@ pub struct Cholesky {
 
 impl Cholesky {
     /// Symbolic analysis (ordering, elimination tree, supernodes) of `a`'s pattern.
-    pub fn analyse(a: &SymmetricMatrix, par: Par) -> Result<Self, String> {
+    /// `order` (the vertex eliminated k-th at `order[k]`) replaces AMD when given.
+    pub fn analyse(a: &SymmetricMatrix, par: Par, order: Option<&[usize]>) -> Result<Self, String> {
         let sym = SymbolicSparseColMatRef::new_checked(a.n, a.n, &a.col_ptr, None, &a.row_idx);
+        let mut inverse = Vec::new();
+        let ordering = match order {
+            Some(fwd) => {
+                if fwd.len() != a.n {
+                    return Err(format!(
+                        "ordering has {} entries for a matrix of order {}",
+                        fwd.len(),
+                        a.n
+                    ));
+                }
+                inverse.resize(a.n, usize::MAX);
+                for (k, &v) in fwd.iter().enumerate() {
+                    if v >= a.n || inverse[v] != usize::MAX {
+                        return Err("ordering is not a permutation".into());
+                    }
+                    inverse[v] = k;
+                }
+                SymmetricOrdering::Custom(PermRef::new_checked(fwd, &inverse, a.n))
+            }
+            None => SymmetricOrdering::Amd,
+        };
         let symbolic = factorize_symbolic_cholesky(
             sym,
             Side::Lower,
-            SymmetricOrdering::Amd,
+            ordering,
             CholeskySymbolicParams::default(),
         )
         .map_err(|e| format!("symbolic analysis failed: {e:?}"))?;
@@ -543,7 +593,7 @@ mod tests {
         let x_true: Vec<f64> = (0..200).map(|i| (i as f64 * 0.37).sin()).collect();
         let mut b = vec![0.0; 200];
         a.mul(&x_true, &mut b);
-        let mut chol = Cholesky::analyse(&a, Par::Seq).unwrap();
+        let mut chol = Cholesky::analyse(&a, Par::Seq, None).unwrap();
         chol.factor(&a).unwrap();
         let mut x = b.clone();
         chol.solve_in_place(&mut x);
@@ -647,7 +697,7 @@ mod tests {
     fn cholesky_reports_indefinite_matrix() {
         let mut a = laplacian(10);
         a.values[a.diag[4]] = -5.0;
-        let mut chol = Cholesky::analyse(&a, Par::Seq).unwrap();
+        let mut chol = Cholesky::analyse(&a, Par::Seq, None).unwrap();
         assert!(chol.factor(&a).is_err());
     }
 }

@@ -7,8 +7,8 @@ mod elastic;
 
 use hpm_core::scenes::StandingWave;
 use hpm_core::{
-    Config, Domain, FreeSurface, HpmError, Integrator, KernelKind, Kind, LinearSolverKind,
-    ParticleInput, StepDiagnostics, Vector,
+    Config, Domain, FactorOrdering, FreeSurface, HpmError, Integrator, KernelKind, Kind,
+    LinearSolverKind, ParticleInput, StepDiagnostics, Vector,
 };
 use numpy::{
     AllowTypeChange, IntoPyArray, PyArray1, PyArray2, PyArrayLike1, PyArrayLike2, PyArrayMethods,
@@ -204,6 +204,7 @@ fn build<const D: usize>(
     cfg.free_surface = FreeSurface::parse(&config.free_surface).map_err(to_py)?;
     cfg.rest_density = config.rest_density;
     cfg.linear_solver = LinearSolverKind::parse(&config.linear_solver).map_err(to_py)?;
+    cfg.ordering = FactorOrdering::parse(&config.ordering).map_err(to_py)?;
     cfg.skin = config.skin;
     cfg.threads = config.threads;
     cfg.integrator = Integrator::parse(&config.integrator).map_err(to_py)?;
@@ -227,6 +228,7 @@ struct ConfigArgs {
     free_surface: String,
     rest_density: Option<f64>,
     linear_solver: String,
+    ordering: String,
     skin: f64,
     threads: usize,
     integrator: String,
@@ -409,7 +411,8 @@ impl Simulation {
         periodic=None, gravity=None, kernel="wendland_c2".to_string(), support=2.5,
         tolerance=1e-10, max_newton=50, free_surface="reference".to_string(),
         rest_density=None, linear_solver="cholesky".to_string(), skin=0.3, threads=0,
-        volumes=None, planar_walls=None, integrator="rattle".to_string()
+        volumes=None, planar_walls=None, integrator="rattle".to_string(),
+        ordering="nested-dissection".to_string()
     ))]
     #[allow(clippy::too_many_arguments)]
     fn new(
@@ -436,6 +439,7 @@ impl Simulation {
         volumes: Option<&Bound<'_, PyAny>>,
         planar_walls: Option<Vec<(usize, f64, i32, usize)>>,
         integrator: String,
+        ordering: String,
     ) -> PyResult<Self> {
         let positions: PyArrayLike2<'_, f64, AllowTypeChange> =
             real_numbers(positions, "positions", false)?.extract()?;
@@ -488,6 +492,7 @@ impl Simulation {
             free_surface,
             rest_density,
             linear_solver,
+            ordering,
             skin,
             threads,
             integrator,
@@ -691,6 +696,7 @@ impl Simulation {
             d.set_item("tolerance", c.tolerance)?;
             d.set_item("free_surface", c.free_surface.name())?;
             d.set_item("linear_solver", c.linear_solver.name())?;
+            d.set_item("ordering", c.ordering.name())?;
             d.set_item("integrator", c.integrator.name())?;
             d.set_item("skin", c.skin)?;
             d.set_item("threads", c.threads)?;

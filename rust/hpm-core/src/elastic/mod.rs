@@ -596,7 +596,7 @@ impl<const D: usize> Constraint<D> {
             values: vec![0.0; nnz],
             diag,
         };
-        let chol = Cholesky::analyse(&matrix, Par::Seq)
+        let chol = Cholesky::analyse(&matrix, Par::Seq, None)
             .map_err(|reason| HpmError::LinearSolver { step: 0, reason })?;
         Ok(Self {
             map: RowMap { rows, row_of },
