@@ -33,6 +33,7 @@ is missing (importing pysplishsplash without it segfaults on this machine).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import os
@@ -52,7 +53,7 @@ def _ensure_preload() -> None:
         return
     lib = "libGLdispatch.so.0"
     try:
-        out = subprocess.run(["ldconfig", "-p"], capture_output=True, text=True).stdout
+        out = subprocess.run(["ldconfig", "-p"], capture_output=True, text=True, check=False).stdout
         for line in out.splitlines():
             if "libGLdispatch.so.0" in line and "=>" in line:
                 lib = line.split("=>")[1].strip()
@@ -133,7 +134,7 @@ def wall_particles(dx: float, layers: int, top: float):
         for i in range(-layers, nx + layers):
             pts.append((-half + (i + 0.5) * dx, y))
     # side walls
-    ny = int(math.ceil((top + DEPTH) / dx))
+    ny = math.ceil((top + DEPTH) / dx)
     for j in range(ny):
         y = -DEPTH + (j + 0.5) * dx
         for l in range(layers):
@@ -145,15 +146,33 @@ def wall_particles(dx: float, layers: int, top: float):
 def write_box_obj(path: Path, lo, hi) -> None:
     """Closed box mesh (only used for rendering/bookkeeping; walls come from the particle file)."""
     (x0, y0, z0), (x1, y1, z1) = lo, hi
-    v = [(x0, y0, z0), (x1, y0, z0), (x1, y1, z0), (x0, y1, z0),
-         (x0, y0, z1), (x1, y0, z1), (x1, y1, z1), (x0, y1, z1)]
-    faces = [(1, 3, 2), (1, 4, 3), (5, 6, 7), (5, 7, 8), (1, 2, 6), (1, 6, 5),
-             (2, 3, 7), (2, 7, 6), (3, 4, 8), (3, 8, 7), (4, 1, 5), (4, 5, 8)]
+    v = [
+        (x0, y0, z0),
+        (x1, y0, z0),
+        (x1, y1, z0),
+        (x0, y1, z0),
+        (x0, y0, z1),
+        (x1, y0, z1),
+        (x1, y1, z1),
+        (x0, y1, z1),
+    ]
+    faces = [
+        (1, 3, 2),
+        (1, 4, 3),
+        (5, 6, 7),
+        (5, 7, 8),
+        (1, 2, 6),
+        (1, 6, 5),
+        (2, 3, 7),
+        (2, 7, 6),
+        (3, 4, 8),
+        (3, 8, 7),
+        (4, 1, 5),
+        (4, 5, 8),
+    ]
     with open(path, "w") as f:
-        for p in v:
-            f.write("v %.9g %.9g %.9g\n" % p)
-        for a in faces:
-            f.write("f %d %d %d\n" % a)
+        f.writelines(f"v {x:.9g} {y:.9g} {z:.9g}\n" for x, y, z in v)
+        f.writelines(f"f {a:d} {b:d} {c:d}\n" for a, b, c in faces)
 
 
 def cubic2d(r, h):
@@ -168,9 +187,12 @@ def cubic2d(r, h):
 
 
 def lattice_sum(dx: float, h: float) -> float:
-    reach = int(math.ceil(h / dx)) + 1
-    return sum(cubic2d(math.hypot(a * dx, b * dx), h)
-               for a in range(-reach, reach + 1) for b in range(-reach, reach + 1))
+    reach = math.ceil(h / dx) + 1
+    return sum(
+        cubic2d(math.hypot(a * dx, b * dx), h)
+        for a in range(-reach, reach + 1)
+        for b in range(-reach, reach + 1)
+    )
 
 
 def consistent_radius(dx: float) -> float:
@@ -181,8 +203,10 @@ def consistent_radius(dx: float) -> float:
     DFSPH removes that 0.086 % within one step, which kicks the fluid (an energy jump of
     order the wave energy at dt = 1 ms). Shrinking r by ~0.04 % puts the lattice at rho0.
     """
+
     def f(r):
         return (2.0 * r) ** 2 * lattice_sum(dx, 4.0 * r) - 1.0
+
     lo, hi = 0.49 * dx, 0.5 * dx
     if f(hi) <= 0.0:
         return 0.5 * dx
@@ -331,25 +355,47 @@ def rms_over(np, t, eta, rt, re, t_max):
 
 # ---------------------------------------------------------------------------------------
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     ap.add_argument("--dx", type=float, default=0.04)
     ap.add_argument("--t-end", type=float, default=5.0)
     ap.add_argument("--method", choices=sorted(METHODS), default="dfsph")
     ap.add_argument("--viscosity", choices=["none", "xsph"], default="none")
-    ap.add_argument("--xsph", type=float, default=0.01, help="XSPH coefficient for --viscosity xsph")
+    ap.add_argument(
+        "--xsph", type=float, default=0.01, help="XSPH coefficient for --viscosity xsph"
+    )
     ap.add_argument("--max-error", type=float, default=0.01, help="DFSPH density error, percent")
-    ap.add_argument("--max-error-v", type=float, default=0.1, help="DFSPH divergence error, percent")
+    ap.add_argument(
+        "--max-error-v", type=float, default=0.1, help="DFSPH divergence error, percent"
+    )
     ap.add_argument("--cfl-factor", type=float, default=0.5)
-    ap.add_argument("--cfl-method", type=int, default=1, help="0 none, 1 CFL, 2 CFL + iteration count")
-    ap.add_argument("--max-iterations", type=int, default=1000, help="DFSPH max iterations (density and divergence)")
+    ap.add_argument(
+        "--cfl-method", type=int, default=1, help="0 none, 1 CFL, 2 CFL + iteration count"
+    )
+    ap.add_argument(
+        "--max-iterations",
+        type=int,
+        default=1000,
+        help="DFSPH max iterations (density and divergence)",
+    )
     ap.add_argument("--max-dt", type=float, default=0.005)
     ap.add_argument("--wall-layers", type=int, default=3)
     ap.add_argument("--wall-top", type=float, default=0.5)
-    ap.add_argument("--out", type=Path, default=None, help="default benches/results/peer/splishsplash-dx<dx>[-tag]")
+    ap.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="default benches/results/peer/splishsplash-dx<dx>[-tag]",
+    )
     ap.add_argument("--tag", default="", help="suffix of the default output folder")
     ap.add_argument("--keep-scene", action="store_true")
-    ap.add_argument("--akinci-volumes", dest="lattice_consistent", action="store_false",
-                    help="keep SPlisHSPlasH's Akinci wall volumes and rho0 = 1000 (default: lattice-consistent)")
+    ap.add_argument(
+        "--akinci-volumes",
+        dest="lattice_consistent",
+        action="store_false",
+        help="keep SPlisHSPlasH's Akinci wall volumes and rho0 = 1000 (default: lattice-consistent)",
+    )
     args = ap.parse_args()
 
     os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -358,12 +404,18 @@ def main() -> None:
     import numpy as np
     import pysplishsplash as sph
 
-    out = args.out or (REPO / "benches" / "results" / "peer" / (f"splishsplash-dx{args.dx:g}" + (f"-{args.tag}" if args.tag else "")))
+    out = args.out or (
+        REPO
+        / "benches"
+        / "results"
+        / "peer"
+        / (f"splishsplash-dx{args.dx:g}" + (f"-{args.tag}" if args.tag else ""))
+    )
     out = out.resolve()
     out.mkdir(parents=True, exist_ok=True)
     args.radius = consistent_radius(args.dx) if args.lattice_consistent else 0.5 * args.dx
     scene_dir = Path(tempfile.mkdtemp(prefix="sph-standing-wave-"))
-    scene, config, n_fluid, n_walls = build_scene(args, scene_dir)
+    scene, config, n_fluid, _n_walls = build_scene(args, scene_dir)
     shutil.copy(scene, out / "scene.json")
 
     dx = args.dx
@@ -373,7 +425,9 @@ def main() -> None:
 
     t_setup = time.perf_counter()
     base = sph.Exec.SimulatorBase()
-    base.init(useGui=False, outputDir=str(out / "sph_output"), sceneFile=str(scene), initialPause=False)
+    base.init(
+        useGui=False, outputDir=str(out / "sph_output"), sceneFile=str(scene), initialPause=False
+    )
     base.setValueFloat(base.STOP_AT, args.t_end)
     base.initSimulation()
     sim = sph.Simulation.getCurrent()
@@ -410,21 +464,33 @@ def main() -> None:
         if i is None:
             return None
         t = str(obj.getType(i))
-        if t.endswith("FLOAT") or t.endswith("DOUBLE"):
-            obj.setValueFloat(i, float(value)); return float(obj.getValueFloat(i))
+        if t.endswith(("FLOAT", "DOUBLE")):
+            obj.setValueFloat(i, float(value))
+            return float(obj.getValueFloat(i))
         if "UINT" in t:
-            obj.setValueUInt(i, int(value)); return int(obj.getValueUInt(i))
+            obj.setValueUInt(i, int(value))
+            return int(obj.getValueUInt(i))
         if "BOOL" in t:
-            obj.setValueBool(i, bool(value)); return bool(obj.getValueBool(i))
-        obj.setValueInt(i, int(value)); return int(obj.getValueInt(i))
+            obj.setValueBool(i, bool(value))
+            return bool(obj.getValueBool(i))
+        obj.setValueInt(i, int(value))
+        return int(obj.getValueInt(i))
 
     readback = {}
-    for name, value in (("maxIterations", args.max_iterations), ("maxError", args.max_error),
-                        ("maxIterationsV", args.max_iterations), ("maxErrorV", args.max_error_v),
-                        ("enableDivergenceSolver", True)):
+    for name, value in (
+        ("maxIterations", args.max_iterations),
+        ("maxError", args.max_error),
+        ("maxIterationsV", args.max_iterations),
+        ("maxErrorV", args.max_error_v),
+        ("enableDivergenceSolver", True),
+    ):
         readback[name] = set_param(tstep, name, value)
-    for name, value in (("cflMethod", args.cfl_method), ("cflFactor", args.cfl_factor),
-                        ("cflMaxTimeStepSize", args.max_dt), ("cflMinTimeStepSize", 1e-5)):
+    for name, value in (
+        ("cflMethod", args.cfl_method),
+        ("cflFactor", args.cfl_factor),
+        ("cflMaxTimeStepSize", args.max_dt),
+        ("cflMinTimeStepSize", 1e-5),
+    ):
         readback[name] = set_param(sim, name, value)
     print(f"[peer] solver settings read back: {readback}", flush=True)
     p0, v0 = state()  # the initial lattice as loaded (z = 0)
@@ -439,7 +505,7 @@ def main() -> None:
     # infinite square-lattice sum of its kernel. Giving every wall particle the same volume
     # V_b = V (a lattice site) puts every particle whose support is covered by fluid and wall
     # sites exactly at rest density at t = 0. Checked here with SPlisHSPlasH's own kernel.
-    reach = int(math.ceil(sim.getSupportRadius() / dx)) + 1
+    reach = math.ceil(sim.getSupportRadius() / dx) + 1
     S = 0.0
     for ia in range(-reach, reach + 1):
         for ib in range(-reach, reach + 1):
@@ -460,7 +526,12 @@ def main() -> None:
     steps = [0]
     iters = {"pressure": 0, "divergence": 0}
     cb_time = [0.0]
-    warm = {"done": False, "density_before": None, "density_after": None, "wall_volume_akinci": None}
+    warm = {
+        "done": False,
+        "density_before": None,
+        "density_after": None,
+        "wall_volume_akinci": None,
+    }
 
     def write_field(name, values):
         buf = np.asarray(fm.getFieldBuffer(name))
@@ -475,17 +546,26 @@ def main() -> None:
         bm = sim.getBoundaryModel(0)
         nb = bm.numberOfParticles()
         vols = np.array([bm.getVolume(i) for i in range(nb)])
-        warm["wall_volume_akinci"] = {"min": float(vols.min()), "max": float(vols.max()), "lattice": dx * dx}
+        warm["wall_volume_akinci"] = {
+            "min": float(vols.min()),
+            "max": float(vols.max()),
+            "lattice": dx * dx,
+        }
         if args.lattice_consistent:
             for i in range(nb):
                 bm.setVolume(i, v_wall)
         write_field("position", p_init)
         write_field("velocity", np.zeros_like(p_init))
         for name in ("p / rho^2", "p_v / rho^2", "pressure acceleration"):
-            try:
-                write_field(name, np.zeros(fm.numActiveParticles() * (3 if name == "pressure acceleration" else 1)))
-            except Exception:
-                pass
+            # Optional solver fields: absent (or shaped differently) for some methods and
+            # versions, and whatever pysplishsplash raises then is not documented.
+            with contextlib.suppress(Exception):
+                write_field(
+                    name,
+                    np.zeros(
+                        fm.numActiveParticles() * (3 if name == "pressure acceleration" else 1)
+                    ),
+                )
         xo = fm.getXSPH()
         warm["xsph_after_init"] = (float(xo.getValueFloat(0)), float(xo.getValueFloat(1)))
         want = args.xsph if args.viscosity == "xsph" else 0.0
@@ -500,29 +580,40 @@ def main() -> None:
         c0 = time.perf_counter()
         if not warm["done"]:
             d = np.asarray(fm.getFieldBuffer("density")).reshape(-1)[: fm.numActiveParticles()]
-            warm["density_before"] = {"min": float(d.min()), "mean": float(d.mean()), "max": float(d.max())}
+            warm["density_before"] = {
+                "min": float(d.min()),
+                "mean": float(d.mean()),
+                "max": float(d.max()),
+            }
             warmup_reset()
             cb_time[0] += time.perf_counter() - c0
             return
         if steps[0] == 0:
             d = np.asarray(fm.getFieldBuffer("density")).reshape(-1)[: fm.numActiveParticles()]
-            warm["density_after"] = {"min": float(d.min()), "mean": float(d.mean()), "max": float(d.max())}
+            warm["density_after"] = {
+                "min": float(d.min()),
+                "mean": float(d.mean()),
+                "max": float(d.max()),
+            }
         steps[0] += 1
         p, v = state()
         ts.append(float(tm.getTime()))
         raws.append(raw_eta(p))
         es.append(energy(p, v))
         ks.append(kinetic(v))
-        try:
+        # DFSPH-only counters; other time-step classes lack them, and what pysplishsplash
+        # raises then is not documented.
+        with contextlib.suppress(Exception):
             iters["pressure"] += int(tstep.getValueInt(sph.TimeStepDFSPH.SOLVER_ITERATIONS))
             iters["divergence"] += int(tstep.getValueInt(sph.TimeStepDFSPH.SOLVER_ITERATIONS_V))
-        except Exception:
-            pass
         cb_time[0] += time.perf_counter() - c0
 
     base.setTimeStepCB(on_step)
     setup_s = time.perf_counter() - t_setup
-    print(f"[peer] dx={dx} fluid={n_active} setup {setup_s:.2f}s r/dx={args.radius/dx:.6f} V*S={v_fluid*S:.6f}", flush=True)
+    print(
+        f"[peer] dx={dx} fluid={n_active} setup {setup_s:.2f}s r/dx={args.radius / dx:.6f} V*S={v_fluid * S:.6f}",
+        flush=True,
+    )
     t0 = time.perf_counter()
     base.runSimulation()
     wall = time.perf_counter() - t0
@@ -531,7 +622,10 @@ def main() -> None:
     p_end, _ = state()
     nan_count = int(np.sum(~np.isfinite(p_end)))
     base.cleanup()
-    print(f"[peer] density at the throw-away step {warm['density_before']}, first real step {warm['density_after']}", flush=True)
+    print(
+        f"[peer] density at the throw-away step {warm['density_before']}, first real step {warm['density_after']}",
+        flush=True,
+    )
 
     t = np.asarray(ts)
     eta = np.asarray(raws) - offset
@@ -543,8 +637,10 @@ def main() -> None:
     k_grid = np.interp(t_grid, t, np.asarray(ks) / e_wave)
     with open(out / "timeseries.csv", "w") as f:
         f.write("t,eta_centre,energy_error_over_wave_energy,kinetic_over_wave_energy\n")
-        for a, b, c, d in zip(t_grid, eta_grid, e_grid, k_grid):
-            f.write(f"{a:.4f},{b:.9e},{c:.6e},{d:.6e}\n")
+        f.writelines(
+            f"{a:.4f},{b:.9e},{c:.6e},{d:.6e}\n"
+            for a, b, c, d in zip(t_grid, eta_grid, e_grid, k_grid)
+        )
     rt, re, _ = load_reference(np)
     rms = {}
     for label, tmax in (("0-3.4s", 3.4), ("0-5s", 5.0)):
@@ -582,7 +678,9 @@ def main() -> None:
             "particle_radius_over_dx": args.radius / dx,
             "lattice_kernel_sum_times_volume": S * v_fluid,
             "fluid_volume": v_fluid,
-            "wall_volume": v_wall if args.lattice_consistent else "Akinci 2012 (SPlisHSPlasH's own)",
+            "wall_volume": (
+                v_wall if args.lattice_consistent else "Akinci 2012 (SPlisHSPlasH's own)"
+            ),
             "rest_density_used": rest_density,
             "mass_for_energy": mass,
             "wall_volume_akinci_computed": warm["wall_volume_akinci"],
@@ -606,7 +704,9 @@ def main() -> None:
         "threads": {"OMP_NUM_THREADS": os.environ.get("OMP_NUM_THREADS")},
         "settings": {
             "simulationMethod": config["Configuration"]["simulationMethod"],
-            "boundaryHandlingMethod": "0 (Akinci 2012 particles), %d layers on the lattice continuation" % args.wall_layers,
+            "boundaryHandlingMethod": (
+                f"0 (Akinci 2012 particles), {args.wall_layers:d} layers on the lattice continuation"
+            ),
             "viscosity": args.viscosity,
             "viscosityMethod": "0 (none)",
             "solver_settings_readback": readback,
@@ -627,7 +727,21 @@ def main() -> None:
     if not args.keep_scene:
         shutil.rmtree(scene_dir, ignore_errors=True)
     shutil.rmtree(out / "sph_output", ignore_errors=True)
-    print(json.dumps({k: summary[k] for k in ("dx", "particles", "wall_time_s", "sub_steps", "rms_error_over_amplitude", "t_end")}))
+    print(
+        json.dumps(
+            {
+                k: summary[k]
+                for k in (
+                    "dx",
+                    "particles",
+                    "wall_time_s",
+                    "sub_steps",
+                    "rms_error_over_amplitude",
+                    "t_end",
+                )
+            }
+        )
+    )
     print(f"[peer] energy error final {e[-1]:.4f} max {np.max(np.abs(e)):.4f}; written {out}")
 
 
@@ -636,15 +750,16 @@ def _version() -> str:
         from importlib.metadata import version
 
         return version("pysplishsplash")
-    except Exception:
+    except Exception:  # noqa: BLE001 - a failed version lookup must not lose the run's summary
         return "unknown"
 
 
 def _cpu_model() -> str:
     try:
-        for line in open("/proc/cpuinfo"):
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
     except OSError:
         pass
     return platform.processor()

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Markdown table of the SPlisHSPlasH peer runs in benches/results/peer/*/summary.json.
 
-    python3 benches/peer/table.py [RESULTS_DIR]
+python3 benches/peer/table.py [RESULTS_DIR]
 """
 
 from __future__ import annotations
@@ -16,7 +16,11 @@ def fmt(x, spec):
 
 
 def main() -> None:
-    root = Path(sys.argv[1]) if len(sys.argv) > 1 else Path(__file__).resolve().parents[1] / "results" / "peer"
+    root = (
+        Path(sys.argv[1])
+        if len(sys.argv) > 1
+        else Path(__file__).resolve().parents[1] / "results" / "peer"
+    )
     rows = []
     for f in sorted(root.glob("*/summary.json")):
         d = json.loads(f.read_text())
@@ -42,7 +46,9 @@ def main() -> None:
                 + ("lattice walls" if d["initial_state"]["lattice_consistent"] else "Akinci walls"),
             )
         )
-    print("| run | dx [m] | particles | t_end [s] | wall [s] | wall − probe [s] | sub-steps | pressure iters/step | RMS/A 0–3.4 s | RMS/A 0–5 s | ΔE/E_wave at end | max abs ΔE/E_wave | settings |")
+    print(
+        "| run | dx [m] | particles | t_end [s] | wall [s] | wall − probe [s] | sub-steps | pressure iters/step | RMS/A 0–3.4 s | RMS/A 0–5 s | ΔE/E_wave at end | max abs ΔE/E_wave | settings |"
+    )
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         print(
