@@ -250,3 +250,48 @@ def test_arrays_of_the_wrong_dtype_are_refused_not_cast() -> None:
     sim2 = _make(velocities=wide[:, 1::2])
     assert np.array_equal(sim2.velocities, _make().velocities)
     assert sim.n_particles == len(d["masses"])
+
+
+def test_relaxed_still_water_stays_at_rest_where_the_square_lattice_does_not() -> None:
+    # Under hydrostatic pressure the square lattice is not a stable equilibrium of the
+    # discrete Lagrangian: round-off grows into tens of joules of particle motion within
+    # 1.5 s. Kinetic-damping relaxation settles the particles into one that is.
+    dx, dt = 0.1, 4e-3
+    square = standing_wave_simulation(spacing=dx, dt=dt, amplitude=0.0, threads=1)
+    relaxed = standing_wave_simulation(
+        spacing=dx, dt=dt, amplitude=0.0, threads=1, lattice="relaxed", relax_time=2.0
+    )
+    assert relaxed.n_fluid == square.n_fluid
+    assert relaxed.kinetic_energy() == 0.0
+    ke = {}
+    for name, sim in (("square", square), ("relaxed", relaxed)):
+        sim.step(50)
+        early = sim.kinetic_energy()
+        sim.step(325)
+        ke[name] = (early, sim.kinetic_energy())
+        assert sim.diagnostics()["residual_max"].max() <= 1e-10
+    assert ke["square"][0] < 1e-6  # still at round-off after 0.2 s ...
+    assert ke["square"][1] > 10.0  # ... and grown by 1.5 s (measured 48.8 J)
+    # The relaxed set keeps what relaxation left (3.3 J after 0.2 s, 3.8 J at 1.5 s).
+    assert ke["relaxed"][1] < 2.0 * ke["relaxed"][0]
+    assert ke["relaxed"][1] < 0.2 * ke["square"][1]
+
+
+def test_relaxed_standing_wave_holds_the_water_under_the_initial_surface() -> None:
+    dx, h, amp = 0.1, 1.0, 0.1
+    sim = standing_wave_simulation(spacing=dx, dt=4e-3, threads=1, lattice="relaxed")
+    q = sim.positions
+    m = sim.masses
+    assert np.isclose(m.sum(), 1000.0 * h * 2.0, rtol=1e-2)
+    # Every particle lies under the initial surface (stretched columns).
+    eta0 = amp * np.cos(np.pi * (q[:, 0] + 1.0))
+    assert np.all(q[:, 1] < eta0)
+    assert np.all(q[:, 1] > -h)
+    sim.step(10)
+    d = sim.diagnostics()
+    assert d["residual_max"].max() <= 1e-10
+    assert np.abs(d["momentum_x"]).max() < 1e-9
+    with pytest.raises(ValueError, match="lattice"):
+        standing_wave_simulation(spacing=dx, dt=4e-3, lattice="hexagonal")
+    with pytest.raises(ValueError, match="relax_time"):
+        standing_wave_simulation(spacing=dx, dt=4e-3, lattice="relaxed", relax_time=-1.0)

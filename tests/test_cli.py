@@ -71,6 +71,21 @@ def test_run_standing_wave(tmp_path: Path) -> None:
     assert rms["nonlinear"] is not None
 
 
+def test_run_standing_wave_from_a_relaxed_particle_set(tmp_path: Path) -> None:
+    out = tmp_path / "relaxed"
+    args = ["run", "standing-wave", "--dx", "0.1", "--dt", "4e-3", "--t-end", "0.04"]
+    args += ["--lattice", "relaxed", "--relax-time", "0.4", "--quiet", "--out", str(out)]
+    assert cli.main(args) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["parameters"]["lattice"] == "relaxed"
+    est = summary["surface_estimator"]
+    # The stretched columns hold the volume under η0: the level at x = 0 is η0(0) = −A.
+    assert est["column_level"] == pytest.approx(-0.1)
+    with (out / "timeseries.csv").open(newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert float(rows[0]["eta_centre"]) == pytest.approx(-0.1)
+
+
 def test_invalid_input_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     # 2 m is not a whole number of 0.03 m spacings
     code = cli.main(

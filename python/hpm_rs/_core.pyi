@@ -90,6 +90,14 @@ class Simulation:
     def load_state(self, state: Mapping[str, object]) -> None:
         """Restore ``state()`` of a simulation of the same scene and parameters; the run
         continues bit for bit. Raises ``ValueError`` if it does not fit."""
+    def zero_momenta(self) -> None:
+        """Set every momentum to zero."""
+    def kinetic_energy(self) -> float:
+        """Kinetic energy of the fluid particles, J."""
+    def relax(self, steps: int) -> int:
+        """Particle relaxation by kinetic damping: ``steps`` steps (GIL released, Ctrl-C
+        stops between steps), with every momentum zeroed whenever the kinetic energy has
+        passed a maximum. Returns the number of resets."""
     def reverse_momenta(self) -> None:
         """Negate every momentum (time reversal: stepping on retraces the trajectory)."""
     def colour(self, points: ArrayLike) -> NDArray[np.float64]:

@@ -43,6 +43,8 @@ def standing_wave_simulation(
     integrator: str = "rattle",
     ordering: str = "nested-dissection",
     tolerance: float = 1e-10,
+    lattice: str = "square",
+    relax_time: float = 2.0,
 ) -> _core.Simulation:
     """The paper's standing wave (Suzuki & Koshizuka, §3(1)) as a simulation.
 
@@ -54,7 +56,16 @@ def standing_wave_simulation(
     ``walls="planar"`` replaces the bottom wall particles by a smeared planar wall at
     ``y = −h`` (``ceil(support)`` layers), which keeps the tangential momentum an exact
     symmetry; ``walls="particles"`` keeps ``ceil(support)`` layers of fixed wall particles.
+
+    ``lattice="relaxed"`` starts from a settled particle set instead of the square lattice:
+    still water of depth ``h`` on the lattice is relaxed by kinetic damping
+    (:meth:`Simulation.relax`) for ``relax_time`` simulated seconds at ``dt``, then every
+    column is stretched vertically by ``(h + η0(x))/h`` (masses and volumes with it). The
+    square lattice under hydrostatic pressure is not a stable equilibrium of the discrete
+    Lagrangian (``docs/method.md``); the relaxed set is.
     """
+    if lattice not in ("square", "relaxed"):
+        raise ValueError(f"lattice must be 'square' or 'relaxed', got {lattice!r}")
     if walls not in ("planar", "particles"):
         raise ValueError(f"walls must be 'planar' or 'particles', got {walls!r}")
     if dim not in (2, 3):
@@ -87,11 +98,47 @@ def standing_wave_simulation(
         )
         planar_walls = [(1, -float(depth), -1, wall_layers)]
     gravity = [0.0, -GRAVITY] + ([0.0] if dim == 3 else [])
+    volumes = None
+    if lattice == "relaxed":
+        if not (math.isfinite(relax_time) and relax_time >= 0.0):
+            raise ValueError(f"relax_time must be a non-negative time, got {relax_time}")
+        still = standing_wave_simulation(
+            dim,
+            spacing,
+            dt,
+            0.0,
+            depth,
+            wavelength,
+            "reference",
+            kernel,
+            support,
+            threads,
+            linear_solver,
+            walls,
+            density=density,
+            slab_layers=slab_layers,
+            ordering=ordering,
+            tolerance=tolerance,
+        )
+        still.relax(math.ceil(relax_time / dt))
+        still_kinds = np.asarray(still.kinds)
+        settled = np.asarray(still.positions, dtype=np.float64)[still_kinds == 0]
+        k = 2.0 * math.pi / wavelength
+        stretch = (depth + amplitude * np.cos(k * (settled[:, 0] + 0.5 * wavelength))) / depth
+        settled[:, 1] = -depth + (settled[:, 1] + depth) * stretch
+        fluid_mass = np.asarray(still.masses, dtype=np.float64)[still_kinds == 0] * stretch
+        wall = kinds == 1
+        positions = np.vstack([settled, positions[wall]])
+        velocities = np.zeros_like(positions)
+        masses = np.concatenate([fluid_mass, masses[wall]])
+        kinds = np.concatenate([np.zeros(len(settled), dtype=kinds.dtype), kinds[wall]])
+        volumes = masses / density
     return _core.Simulation(
         positions,
         velocities,
         masses,
         kinds,
+        volumes=volumes,
         dt=dt,
         spacing=float(np.asarray(scene.get("spacing", spacing), dtype=np.float64)),
         box_lo=[float(v) for v in np.asarray(scene["box_lo"], dtype=np.float64)],

@@ -143,6 +143,19 @@ class StandingWave(FluidSceneSpec):
         parser.add_argument(
             "--slab-layers", type=int, default=8, help="lattice layers across the 3D slab (8)"
         )
+        parser.add_argument(
+            "--lattice",
+            choices=("square", "relaxed"),
+            default="square",
+            help="initial particles: the paper's square lattice, or still water relaxed by "
+            "kinetic damping and stretched to the initial surface (square)",
+        )
+        parser.add_argument(
+            "--relax-time",
+            type=float,
+            default=2.0,
+            help="simulated seconds of relaxation for --lattice relaxed (2)",
+        )
 
     def parameters(self, args: argparse.Namespace) -> dict[str, Any]:
         return {
@@ -154,6 +167,8 @@ class StandingWave(FluidSceneSpec):
             **fluid_parameters(args),
             "walls": args.walls,
             "slab_layers": args.slab_layers,
+            "lattice": args.lattice,
+            "relax_time": args.relax_time,
         }
 
     def build(self, params: dict[str, Any]) -> _core.Simulation:
@@ -175,6 +190,8 @@ class StandingWave(FluidSceneSpec):
             integrator=p["integrator"],
             ordering=p.get("ordering", "nested-dissection"),
             tolerance=p["tolerance"],
+            lattice=p.get("lattice", "square"),
+            relax_time=p.get("relax_time", 2.0),
         )
 
     def start(self, sim: Any, params: dict[str, Any]) -> surface.SurfaceProbe:
@@ -183,7 +200,17 @@ class StandingWave(FluidSceneSpec):
         support_radius = _info_float(info, "support_radius", params["support"] * dx)
         half = 1.5 * abs(params["amplitude"]) + 2.0 * support_radius
         y_lo = max(-half, -params["depth"] + 0.5 * support_radius)
-        return surface.SurfaceProbe(sim, params["depth"], y_lo, half, spacing=dx)
+        level = None
+        if params.get("lattice", "square") == "relaxed":
+            # Stretched columns hold exactly the volume under η0: the level at x = 0 is η0(0).
+            level = float(
+                theory.linear_eta(
+                    0.0, 0.0, params["amplitude"], params["depth"], params["wavelength"]
+                )
+            )
+        return surface.SurfaceProbe(
+            sim, params["depth"], y_lo, half, spacing=dx, column_level=level
+        )
 
     def columns(self, sim: Any, params: dict[str, Any]) -> list[str]:
         return _columns(int(sim.dim))

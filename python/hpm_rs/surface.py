@@ -250,8 +250,11 @@ class SurfaceProbe:
         z_values: Sequence[float] | None = None,
         *,
         spacing: float | None = None,
+        column_level: float | None = None,
     ) -> None:
-        """Calibrate on ``sim``'s current (initial) state; ``depth`` is ``h``."""
+        """Calibrate on ``sim``'s current (initial) state; ``depth`` is ``h``.
+        ``column_level`` replaces the lattice column level (for particle sets that are
+        not a staircase lattice, e.g. relaxed ones)."""
         self.spacing = _spacing(sim, spacing)
         self.threshold = float(threshold)
         self.y_lo = float(y_lo)
@@ -261,7 +264,11 @@ class SurfaceProbe:
         else:
             zs = []
         self.z_values: list[float] = [float(z) for z in zs]
-        self.column_level = centre_column_level(sim, depth, spacing=self.spacing)
+        self.column_level = (
+            centre_column_level(sim, depth, spacing=self.spacing)
+            if column_level is None
+            else float(column_level)
+        )
         self.raw_initial = self.raw(sim)
         if math.isnan(self.raw_initial):
             raise ValueError(

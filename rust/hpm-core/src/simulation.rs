@@ -1613,6 +1613,60 @@ impl<const D: usize> Simulation<D> {
             .copy_from_slice(&self.dynamics.pressure);
     }
 
+    /// Kinetic energy of the mobile particles.
+    pub fn kinetic_energy(&self) -> f64 {
+        let nm = self.model.n_mobile;
+        self.dynamics.p[..nm]
+            .iter()
+            .zip(&self.model.mass[..nm])
+            .map(|(p, &m)| p.norm_squared() / (2.0 * m))
+            .sum()
+    }
+
+    /// Sets every momentum to zero (the warm starts forget their trend).
+    pub fn zero_momenta(&mut self) {
+        for p in self.dynamics.p.iter_mut() {
+            *p = Vector::<D>::zeros();
+        }
+        self.dynamics
+            .lambda_half_prev
+            .copy_from_slice(&self.dynamics.lambda_half);
+        self.dynamics
+            .pressure_prev
+            .copy_from_slice(&self.dynamics.pressure);
+    }
+
+    /// Particle relaxation by kinetic damping: `steps` steps of the constrained dynamics,
+    /// with every momentum set to zero whenever the kinetic energy has passed a maximum.
+    /// The particles settle into a nearby minimum of the potential energy on the
+    /// constraint manifold (a stable equilibrium), which is what an initial state at
+    /// rest should be: a lattice under pressure is not one (see `docs/method.md`).
+    /// Returns the number of resets. Stops at the first failed step, with the state of
+    /// the last good step.
+    pub fn relax(&mut self, steps: u64) -> Result<u64> {
+        let mut previous = self.kinetic_energy();
+        let mut resets = 0;
+        for _ in 0..steps {
+            let (ke, reset) = self.relax_step(previous)?;
+            previous = ke;
+            resets += reset as u64;
+        }
+        Ok(resets)
+    }
+
+    /// One step of [`Self::relax`]: `previous` is the kinetic energy after the last step
+    /// (0 after a reset). Returns the new one and whether the momenta were reset.
+    pub fn relax_step(&mut self, previous: f64) -> Result<(f64, bool)> {
+        self.step_once()?;
+        let ke = self.kinetic_energy();
+        if ke < previous {
+            self.zero_momenta();
+            Ok((0.0, true))
+        } else {
+            Ok((ke, false))
+        }
+    }
+
     // ---- checkpoints -----------------------------------------------------------------
 
     /// A hash of everything fixed at construction (parameters except the thread count,

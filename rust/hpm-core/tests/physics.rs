@@ -257,7 +257,8 @@ fn coarse_standing_wave_energy_is_bounded_without_drift() {
 #[test]
 fn still_tank_stays_at_rest_with_pressure_balancing_gravity() {
     // The still tank is an exact equilibrium: the constraint forces Gᵀλ balance gravity
-    // particle by particle, so nothing moves. (Pointwise λ carries a row-alternating
+    // particle by particle, so nothing moves over these 50 steps. (It is an unstable one:
+    // round-off grows at about 100/s; see `relaxation_turns_the_unstable_lattice_…`.) (Pointwise λ carries a row-alternating
     // component on the initial square lattice, a near-null mode of Gᵀ that exerts no
     // force; see the README. The mean over each pair of adjacent rows is hydrostatic in
     // the interior.)
@@ -304,6 +305,50 @@ fn still_tank_stays_at_rest_with_pressure_balancing_gravity() {
             );
         }
     }
+}
+
+#[test]
+fn relaxation_turns_the_unstable_lattice_into_a_stable_rest_state() {
+    // Under hydrostatic pressure the square lattice is an unstable equilibrium of the
+    // discrete Lagrangian (the constraint forces' geometric stiffness Σ λ_i ∇²g_i is
+    // negative for some particle-scale shear modes): round-off grows into tens of joules.
+    // Kinetic damping settles the particles into a stable one.
+    let scene = StandingWave {
+        spacing: 0.1,
+        amplitude: 0.0,
+        wall_layers: 3,
+        ..Default::default()
+    };
+    let mut square = standing_wave_sim::<2>(&scene, 4e-3, true);
+    let mut relaxed = standing_wave_sim::<2>(&scene, 4e-3, true);
+    let resets = relaxed.relax(500).unwrap();
+    assert!(resets > 10, "{resets} resets");
+    relaxed.zero_momenta();
+    assert_eq!(relaxed.kinetic_energy(), 0.0);
+    let mut ke = Vec::new();
+    for sim in [&mut square, &mut relaxed] {
+        sim.advance(50).unwrap();
+        let early = sim.kinetic_energy();
+        sim.advance(325).unwrap();
+        ke.push((early, sim.kinetic_energy()));
+        assert!(sim.history().iter().all(|d| d.residual_max <= 1e-10));
+    }
+    assert!(
+        ke[0].0 < 1e-6 && ke[0].1 > 10.0,
+        "square lattice {:?}",
+        ke[0]
+    );
+    assert!(
+        ke[1].1 < 0.2 * ke[0].1,
+        "relaxed {:?} square {:?}",
+        ke[1],
+        ke[0]
+    );
+    assert!(
+        ke[1].1 < 2.0 * ke[1].0 + 1e-3,
+        "relaxed set grows {:?}",
+        ke[1]
+    );
 }
 
 #[test]

@@ -611,6 +611,32 @@ impl Simulation {
         with_sim_mut!(self, s => s.reverse_momenta())
     }
 
+    /// Set every momentum to zero.
+    fn zero_momenta(&mut self) {
+        with_sim_mut!(self, s => s.zero_momenta())
+    }
+
+    /// Kinetic energy of the fluid particles.
+    fn kinetic_energy(&self) -> f64 {
+        with_sim!(self, s => s.kinetic_energy())
+    }
+
+    /// Particle relaxation by kinetic damping over `steps` steps (GIL released): the
+    /// momenta are zeroed whenever the kinetic energy has passed a maximum. Returns the
+    /// number of resets.
+    fn relax(&mut self, py: Python<'_>, steps: u64) -> PyResult<u64> {
+        let mut previous = self.kinetic_energy();
+        let mut resets = 0;
+        for _ in 0..steps {
+            let r = with_sim_mut!(self, s => py.detach(|| s.relax_step(previous)));
+            let (ke, reset) = r.map_err(to_py)?;
+            previous = ke;
+            resets += reset as u64;
+            py.check_signals()?;
+        }
+        Ok(resets)
+    }
+
     /// The full dynamic state as a dict of numpy arrays and scalars (for checkpoints).
     fn state<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         with_sim!(self, s => state_dict(py, &s.checkpoint()))
