@@ -890,7 +890,9 @@ impl<const D: usize> Simulation<D> {
                 matrix.n,
                 &matrix.col_ptr,
                 &matrix.row_idx,
-                &self.q[..self.model.n_mobile],
+                // The pattern's own positions (recorded in the checkpoint), so a restored
+                // run orders the factor exactly as the original did.
+                &geom.source[..self.model.n_mobile],
                 ordering::DEFAULT_LEAF,
             )),
         };
@@ -1298,6 +1300,24 @@ impl<const D: usize> Simulation<D> {
             )
         });
         self.geom_new = geom_new;
+        // A factor that has gone stale in this step's Newton iteration (or is old) is
+        // rebuilt now, at q^{n+1}: the projection below then converges in a few PCG
+        // iterations, and the next step's Newton iteration starts with it fresh. (Not in
+        // the unilateral modes: the projection may change the active set the factor holds.)
+        let mut refactored_at_new = false;
+        let unilateral = self.config.free_surface.is_unilateral();
+        if let (Precond::Cholesky { age, .. }, false) = (&self.precond, unilateral) {
+            if newton_iterations > self.config.refactor_newton
+                || *age + 1 >= self.config.refactor_max_age
+            {
+                self.refactor_due = true;
+                if let Err(e) = self.ensure_preconditioner(true) {
+                    self.scratch.lambda = lambda;
+                    return Err(e);
+                }
+                refactored_at_new = true;
+            }
+        }
         let mut mu = std::mem::take(&mut self.scratch.mu);
         for i in 0..nm {
             mu[i] = 2.0 * self.dynamics.pressure[i] - self.dynamics.pressure_prev[i];
@@ -1403,12 +1423,15 @@ impl<const D: usize> Simulation<D> {
         self.scratch.mu = mu;
         std::mem::swap(&mut self.geom, &mut self.geom_new);
         if let Precond::Cholesky { age, .. } = &mut self.precond {
-            *age += 1;
-            if newton_iterations > self.config.refactor_newton
-                || projection_iterations > self.config.refactor_cg
-                || *age >= self.config.refactor_max_age
-            {
-                self.refactor_due = true;
+            // A factor built at q^{n+1} is fresh for the next step (age 0).
+            if !refactored_at_new {
+                *age += 1;
+                if newton_iterations > self.config.refactor_newton
+                    || projection_iterations > self.config.refactor_cg
+                    || *age >= self.config.refactor_max_age
+                {
+                    self.refactor_due = true;
+                }
             }
         }
         Ok(StageStats {
