@@ -318,8 +318,89 @@ pub fn newton_pattern<const D: usize>(
 
 /// Fills the values of `A = G M⁻¹ Gᵀ` (constraints masked by `active`: an inactive
 /// constraint gets an identity row and column, so the pattern never changes).
-/// `entry_col[s]` is the column of stored entry `s`.
+///
+/// Column `i` at a time (columns in parallel): `A_ji = Σ_k (∂g_i/∂q_k)·(∂g_j/∂q_k)/m_k`
+/// over the fluid neighbours `k` of `i` (ascending) and their neighbours `j ≥ i` in the
+/// pattern, accumulated through a row-to-slot map. Each entry receives its terms in
+/// ascending `k`, so the values are those of the entry-by-entry merge of the two lists
+/// ([`assemble_newton_matrix_by_merge`]) bit for bit, for about a quarter of the work.
 pub fn assemble_newton_matrix<const D: usize>(
+    model: &FluidModel<D>,
+    nl: &NeighborList,
+    geom: &Geometry<D>,
+    active: &[bool],
+    a: &mut SymmetricMatrix,
+) {
+    let nm = model.n_mobile;
+    let n = a.n;
+    let col_ptr = &a.col_ptr;
+    let row_idx = &a.row_idx;
+    // Split the values into one slice per column.
+    let mut columns: Vec<(usize, &mut [f64])> = Vec::with_capacity(n);
+    let mut rest: &mut [f64] = &mut a.values;
+    for c in 0..n {
+        let (head, tail) = rest.split_at_mut(col_ptr[c + 1] - col_ptr[c]);
+        columns.push((c, head));
+        rest = tail;
+    }
+    columns.par_iter_mut().for_each_init(
+        || vec![u32::MAX; n],
+        |slot_of, (i, values)| {
+            let i = *i;
+            let rows = &row_idx[col_ptr[i]..col_ptr[i + 1]];
+            values.iter_mut().for_each(|v| *v = 0.0);
+            if !active[i] {
+                for (v, &j) in values.iter_mut().zip(rows) {
+                    *v = if j == i { 1.0 } else { 0.0 };
+                }
+                return;
+            }
+            for (s, &j) in rows.iter().enumerate() {
+                slot_of[j] = s as u32;
+            }
+            for si in nl.range(i) {
+                let k = nl.index[si] as usize;
+                // Skin pairs (outside the support) contribute exact zeros: skip them.
+                if k >= nm || (k != i && geom.dw[si] == 0.0) {
+                    continue;
+                }
+                let mk = model.mass[k];
+                let gik = if k == i {
+                    geom.g_self[i]
+                } else {
+                    geom.e[si] * (geom.c[i] * mk * geom.dw[si])
+                };
+                for sk in nl.range(k) {
+                    let j = nl.index[sk] as usize;
+                    if j < i || j >= nm || (j != k && geom.dw[sk] == 0.0) {
+                        continue;
+                    }
+                    let s = slot_of[j];
+                    if s == u32::MAX {
+                        continue;
+                    }
+                    // ∂g_j/∂q_k from k's slot of the pair: e_jk = −e_kj exactly.
+                    let gjk = if j == k {
+                        geom.g_self[j]
+                    } else {
+                        -(geom.e[sk] * (geom.c[j] * mk * geom.dw[sk]))
+                    };
+                    values[s as usize] += gik.dot(&gjk) / mk;
+                }
+            }
+            for (v, &j) in values.iter_mut().zip(rows) {
+                slot_of[j] = u32::MAX;
+                if !active[j] {
+                    *v = 0.0;
+                }
+            }
+        },
+    );
+}
+
+/// The entry-by-entry form of [`assemble_newton_matrix`]: each `A_ji` by a merge walk of
+/// the two neighbour lists. Kept as the reference the fast form is tested against.
+pub fn assemble_newton_matrix_by_merge<const D: usize>(
     model: &FluidModel<D>,
     nl: &NeighborList,
     geom: &Geometry<D>,

@@ -299,7 +299,6 @@ enum Precond {
     Cholesky {
         chol: Box<Cholesky>,
         matrix: SymmetricMatrix,
-        entry_col: Vec<u32>,
         age: u64,
         /// Neighbour-list generation the pattern was built from.
         epoch: u64,
@@ -822,46 +821,31 @@ impl<const D: usize> Simulation<D> {
                 let reuse =
                     matches!(&self.precond, Precond::Cholesky { epoch: e, .. } if *e == epoch);
                 let old = std::mem::replace(&mut self.precond, Precond::Empty);
-                let (mut chol, mut matrix, entry_col) = match old {
-                    Precond::Cholesky {
-                        chol,
-                        matrix,
-                        entry_col,
-                        ..
-                    } if reuse => (chol, matrix, entry_col),
+                let (mut chol, mut matrix) = match old {
+                    Precond::Cholesky { chol, matrix, .. } if reuse => (chol, matrix),
                     _ => self.analyse_newton_pattern(use_new)?,
                 };
-                let mut result =
-                    self.factor_newton_matrix(use_new, &mut chol, &mut matrix, &entry_col);
+                let mut result = self.factor_newton_matrix(use_new, &mut chol, &mut matrix);
                 if result.is_err() && reuse {
                     // The truncated pattern lost definiteness: analyse the exact one.
-                    let fresh = self.analyse_newton_pattern(use_new)?;
-                    (chol, matrix) = (fresh.0, fresh.1);
-                    let entry_col = fresh.2;
-                    result = self.factor_newton_matrix(use_new, &mut chol, &mut matrix, &entry_col);
+                    (chol, matrix) = self.analyse_newton_pattern(use_new)?;
+                    result = self.factor_newton_matrix(use_new, &mut chol, &mut matrix);
                     result?;
-                    self.finish_factor(chol, matrix, entry_col, epoch);
+                    self.finish_factor(chol, matrix, epoch);
                     return Ok(());
                 }
                 result?;
-                self.finish_factor(chol, matrix, entry_col, epoch);
+                self.finish_factor(chol, matrix, epoch);
                 Ok(())
             }
         }
     }
 
-    fn finish_factor(
-        &mut self,
-        chol: Box<Cholesky>,
-        matrix: SymmetricMatrix,
-        entry_col: Vec<u32>,
-        epoch: u64,
-    ) {
+    fn finish_factor(&mut self, chol: Box<Cholesky>, matrix: SymmetricMatrix, epoch: u64) {
         self.factorizations += 1;
         self.precond = Precond::Cholesky {
             chol,
             matrix,
-            entry_col,
             age: 0,
             epoch,
         };
@@ -872,18 +856,13 @@ impl<const D: usize> Simulation<D> {
     fn analyse_newton_pattern(
         &mut self,
         use_new: bool,
-    ) -> Result<(Box<Cholesky>, SymmetricMatrix, Vec<u32>)> {
+    ) -> Result<(Box<Cholesky>, SymmetricMatrix)> {
         let geom = if use_new { &self.geom_new } else { &self.geom };
         let rec = &mut self.factor_record;
         rec.pattern_positions.clone_from(&geom.source);
         rec.list_positions.clone_from(&self.q_at_build);
         let t0 = Instant::now();
         let matrix = newton_pattern(&self.nl, geom, self.model.n_mobile);
-        let mut entry_col = Vec::with_capacity(matrix.nnz());
-        for c in 0..matrix.n {
-            let len = matrix.col_ptr[c + 1] - matrix.col_ptr[c];
-            entry_col.extend(std::iter::repeat_n(c as u32, len));
-        }
         let order = match self.config.ordering {
             FactorOrdering::Amd => None,
             FactorOrdering::NestedDissection => Some(nested_dissection(
@@ -903,7 +882,7 @@ impl<const D: usize> Simulation<D> {
             }
         })?;
         self.timers.symbolic_analysis += t0.elapsed().as_secs_f64();
-        Ok((Box::new(chol), matrix, entry_col))
+        Ok((Box::new(chol), matrix))
     }
 
     /// Assembles `A` on the stored pattern and factorises it.
@@ -912,21 +891,13 @@ impl<const D: usize> Simulation<D> {
         use_new: bool,
         chol: &mut Cholesky,
         matrix: &mut SymmetricMatrix,
-        entry_col: &[u32],
     ) -> Result<()> {
         let geom = if use_new { &self.geom_new } else { &self.geom };
         let rec = &mut self.factor_record;
         rec.factor_positions.clone_from(&geom.source);
         rec.factor_active.clone_from(&self.dynamics.active);
         timed(&mut self.timers.assembly, || {
-            assemble_newton_matrix(
-                &self.model,
-                &self.nl,
-                geom,
-                &self.dynamics.active,
-                entry_col,
-                matrix,
-            )
+            assemble_newton_matrix(&self.model, &self.nl, geom, &self.dynamics.active, matrix)
         });
         let t0 = Instant::now();
         let res = chol.factor(matrix);
@@ -1810,16 +1781,16 @@ impl<const D: usize> Simulation<D> {
             self.model
                 .geometry(&self.q, &self.nl, &self.slot_owner, &mut geom);
             self.geom = geom;
-            let (mut chol, mut matrix, entry_col) = self.analyse_newton_pattern(false)?;
+            let (mut chol, mut matrix) = self.analyse_newton_pattern(false)?;
             geom = std::mem::take(&mut self.geom);
             self.q[..nm].copy_from_slice(&f.factor_positions);
             self.model
                 .geometry(&self.q, &self.nl, &self.slot_owner, &mut geom);
             self.geom = geom;
             self.dynamics.active.copy_from_slice(&f.factor_active);
-            self.factor_newton_matrix(false, &mut chol, &mut matrix, &entry_col)?;
+            self.factor_newton_matrix(false, &mut chol, &mut matrix)?;
             geom = std::mem::take(&mut self.geom);
-            rebuilt_factor = Some((chol, matrix, entry_col, f.age, f.current_lists));
+            rebuilt_factor = Some((chol, matrix, f.age, f.current_lists));
         }
         // The current lists and geometry.
         self.q[..nm].copy_from_slice(&c.list_positions);
@@ -1829,11 +1800,10 @@ impl<const D: usize> Simulation<D> {
             .geometry(&self.q, &self.nl, &self.slot_owner, &mut geom);
         self.geom = geom;
         self.rebuilds = c.rebuilds;
-        if let Some((chol, matrix, entry_col, age, current)) = rebuilt_factor {
+        if let Some((chol, matrix, age, current)) = rebuilt_factor {
             self.precond = Precond::Cholesky {
                 chol,
                 matrix,
-                entry_col,
                 age,
                 epoch: if current {
                     c.rebuilds

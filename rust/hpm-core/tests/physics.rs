@@ -1,7 +1,10 @@
 //! Physics and behaviour of the fluid solver: conservation, exact gradients, Newton,
 //! hydrostatics, 2D and 3D, failure semantics.
 
-use hpm_core::fluid::{FluidModel, Geometry, PlanarWall};
+use hpm_core::fluid::{
+    assemble_newton_matrix, assemble_newton_matrix_by_merge, newton_pattern, FluidModel, Geometry,
+    PlanarWall,
+};
 use hpm_core::neighbors::NeighborList;
 use hpm_core::scenes::StandingWave;
 use hpm_core::{
@@ -175,6 +178,58 @@ fn jacobian_check<const D: usize>(walls: Vec<PlanarWall>, periodic: [bool; D]) {
     assert!(
         (lhs - rhs).abs() < 1e-10 * lhs.abs().max(1.0),
         "{lhs} vs {rhs}"
+    );
+    // The assembled Newton matrix: the column scatter equals the entry-by-entry merge bit
+    // for bit (with some constraints inactive, and on a pattern from a moved
+    // configuration), and A x = G M⁻¹ Gᵀ x.
+    let pattern = newton_pattern(&nl, &geom, n_mobile);
+    let entry_col: Vec<u32> = (0..pattern.n)
+        .flat_map(|c| std::iter::repeat_n(c as u32, pattern.col_ptr[c + 1] - pattern.col_ptr[c]))
+        .collect();
+    let mut q_moved = q.clone();
+    for (k, x) in q_moved.iter_mut().enumerate().take(n_mobile) {
+        x[0] += 0.02 * dx * ((k as f64) * 1.3).sin();
+        *x = model.domain.wrap(*x);
+    }
+    let mut geom_moved = Geometry::<D>::default();
+    model.geometry(&q_moved, &nl, &owner, &mut geom_moved);
+    for (g, active) in [
+        (&geom, vec![true; n_mobile]),
+        (
+            &geom_moved,
+            (0..n_mobile).map(|i| i % 5 != 2).collect::<Vec<bool>>(),
+        ),
+    ] {
+        let mut fast = pattern.clone();
+        let mut merge = pattern.clone();
+        assemble_newton_matrix(&model, &nl, g, &active, &mut fast);
+        assemble_newton_matrix_by_merge(&model, &nl, g, &active, &entry_col, &mut merge);
+        assert!(
+            fast.values
+                .iter()
+                .zip(&merge.values)
+                .all(|(a, b)| a.to_bits() == b.to_bits()),
+            "scatter and merge assembly differ"
+        );
+    }
+    let mut a = pattern.clone();
+    assemble_newton_matrix(&model, &nl, &geom, &vec![true; n_mobile], &mut a);
+    let x: Vec<f64> = (0..n_mobile).map(|i| (i as f64 * 0.91).cos()).collect();
+    let mut ax = vec![0.0; n_mobile];
+    a.mul(&x, &mut ax);
+    let mut gtx = vec![Vector::<D>::zeros(); n_mobile];
+    model.gradient_transpose(&nl, &geom, &x, &mut gtx);
+    let minv: Vec<Vector<D>> = gtx.iter().zip(&model.mass).map(|(v, m)| v / *m).collect();
+    let mut gmgx = vec![0.0; n_mobile];
+    model.gradient_times(&nl, &geom, &minv, &mut gmgx);
+    let scale = gmgx.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    let worst = ax
+        .iter()
+        .zip(&gmgx)
+        .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+    assert!(
+        worst < 1e-12 * scale,
+        "A x vs G M⁻¹ Gᵀ x: {worst:e} of {scale:e}"
     );
 }
 
