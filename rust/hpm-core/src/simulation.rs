@@ -1596,8 +1596,14 @@ impl<const D: usize> Simulation<D> {
     /// pressure is even under time reversal). RATTLE is time-reversible, so stepping on
     /// retraces the trajectory up to the Newton tolerance.
     pub fn reverse_momenta(&mut self) {
+        self.set_momenta(|p| -p);
+    }
+
+    /// Replaces every momentum by `f(p)`; the warm starts of the multipliers lose their
+    /// trend (the last two values are made equal).
+    fn set_momenta(&mut self, f: impl Fn(Vector<D>) -> Vector<D>) {
         for p in self.dynamics.p.iter_mut() {
-            *p = -*p;
+            *p = f(*p);
         }
         self.dynamics
             .lambda_half_prev
@@ -1619,15 +1625,7 @@ impl<const D: usize> Simulation<D> {
 
     /// Sets every momentum to zero (the warm starts forget their trend).
     pub fn zero_momenta(&mut self) {
-        for p in self.dynamics.p.iter_mut() {
-            *p = Vector::<D>::zeros();
-        }
-        self.dynamics
-            .lambda_half_prev
-            .copy_from_slice(&self.dynamics.lambda_half);
-        self.dynamics
-            .pressure_prev
-            .copy_from_slice(&self.dynamics.pressure);
+        self.set_momenta(|_| Vector::<D>::zeros());
     }
 
     /// Particle relaxation by kinetic damping: `steps` steps of the constrained dynamics,
