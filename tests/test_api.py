@@ -86,6 +86,10 @@ def test_non_contiguous_and_integer_inputs_are_accepted() -> None:
         ({"ordering": "metis"}, "factor ordering"),
         ({"gravity": [0.0]}, "gravity"),
         ({"periodic": [True, False]}, "box_lo"),
+        ({"core_radius": 1.0}, "core radius"),
+        ({"core_radius": -0.1}, "core radius"),
+        ({"core_pressure": float("inf")}, "core pressure"),
+        ({"core_pressure": -5.0}, "core pressure"),
     ],
 )
 def test_bad_parameters_raise_value_error(over: dict[str, object], fragment: str) -> None:
@@ -295,3 +299,18 @@ def test_relaxed_standing_wave_holds_the_water_under_the_initial_surface() -> No
         standing_wave_simulation(spacing=dx, dt=4e-3, lattice="hexagonal")
     with pytest.raises(ValueError, match="relax_time"):
         standing_wave_simulation(spacing=dx, dt=4e-3, lattice="relaxed", relax_time=-1.0)
+
+
+def test_core_repulsion_is_inert_while_particles_keep_their_spacing() -> None:
+    # On the coarse wave no two particles come within 0.3 spacings in 30 steps: the
+    # trajectory is the one without the repulsion, bit for bit, and info reports it.
+    runs = {}
+    for radius in (0.0, 0.3):
+        sim = standing_wave_simulation(
+            spacing=0.1, dt=4e-3, core_radius=radius, core_pressure=1e3 if radius else 0.0
+        )
+        sim.step(30)
+        runs[radius] = (sim.positions, sim.diagnostics()["e_total"])
+        assert sim.info()["core_radius"] == radius
+    np.testing.assert_array_equal(runs[0.0][0], runs[0.3][0])
+    np.testing.assert_array_equal(runs[0.0][1], runs[0.3][1])

@@ -28,6 +28,9 @@ class Simulation:
     layers of wall particles smeared uniformly along the other axes (side -1: the wall lies
     at coordinates below ``position``, +1: above), so the tangential momentum is an exact
     symmetry of the discrete Lagrangian.
+    ``core_radius`` (spacings, below 1) and ``core_pressure`` (Pa) switch on a short-range
+    repulsion ``φ(r) = P_c V̄ (1 − r/r_c)⁴`` between particles closer than ``r_c``: a term
+    of ``U(q)`` that stops particle pairing and is inert while particles keep their spacing.
     """
 
     def __init__(
@@ -56,6 +59,8 @@ class Simulation:
         planar_walls: Sequence[tuple[int, float, int, int]] | None = None,
         integrator: str = "rattle",
         ordering: str = "nested-dissection",
+        core_radius: float = 0.0,
+        core_pressure: float = 0.0,
     ) -> None: ...
     @property
     def dim(self) -> int: ...
@@ -110,9 +115,9 @@ class Simulation:
         """Accumulated wall time per phase in seconds."""
     def info(self) -> dict[str, object]:
         """Parameters and counters: dim, spacing, support, support_radius, kernel, dt,
-        tolerance, free_surface, linear_solver, ordering, integrator, skin, threads, gravity,
-        n_particles, n_fluid, neighbor_rebuilds, factorizations, matrix_rows, matrix_nnz,
-        factor_nnz, box_lo, box_hi, periodic, and slab_thickness (3D slabs)."""
+        tolerance, free_surface, linear_solver, ordering, integrator, core_radius,
+        core_pressure, skin, threads, gravity, n_particles, n_fluid, neighbor_rebuilds,
+        factorizations, matrix_rows, matrix_nnz, factor_nnz, box_lo, box_hi, periodic, and slab_thickness (3D slabs)."""
 
 def standing_wave(
     dim: int = 2,

@@ -361,6 +361,8 @@ SOLVER_KEYS: dict[str, Check] = {
     "ordering": choice("nested-dissection", "amd"),
     "integrator": choice("rattle", "yoshida4"),
     "tolerance": positive,
+    "core_radius": non_negative,
+    "core_pressure": non_negative,
 }
 SOLVER_DEFAULTS = {
     "free_surface": "unilateral",
@@ -370,6 +372,8 @@ SOLVER_DEFAULTS = {
     "ordering": "nested-dissection",
     "integrator": "rattle",
     "tolerance": 1e-10,
+    "core_radius": 0.0,
+    "core_pressure": 0.0,
 }
 CUSTOM_TABLES = {
     "scene",
@@ -706,6 +710,8 @@ class FileScene(runner.SceneSpec):
             integrator=params["integrator"],
             tolerance=float(params["tolerance"]),
             threads=int(params.get("threads", 0)),
+            core_radius=float(params.get("core_radius", 0.0)),
+            core_pressure=float(params.get("core_pressure", 0.0)),
         )
 
     def columns(self, sim: Any, params: dict[str, Any]) -> list[str]:

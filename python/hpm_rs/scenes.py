@@ -45,6 +45,8 @@ def standing_wave_simulation(
     tolerance: float = 1e-10,
     lattice: str = "square",
     relax_time: float = 2.0,
+    core_radius: float = 0.0,
+    core_pressure: float = 0.0,
 ) -> _core.Simulation:
     """The paper's standing wave (Suzuki & Koshizuka, §3(1)) as a simulation.
 
@@ -119,6 +121,8 @@ def standing_wave_simulation(
             slab_layers=slab_layers,
             ordering=ordering,
             tolerance=tolerance,
+            core_radius=core_radius,
+            core_pressure=core_pressure,
         )
         still.relax(math.ceil(relax_time / dt))
         still_kinds = np.asarray(still.kinds)
@@ -154,6 +158,8 @@ def standing_wave_simulation(
         integrator=integrator,
         ordering=ordering,
         tolerance=tolerance,
+        core_radius=core_radius,
+        core_pressure=core_pressure,
     )
 
 
@@ -174,6 +180,8 @@ def particle_simulation(
     integrator: str = "rattle",
     ordering: str = "nested-dissection",
     tolerance: float = 1e-10,
+    core_radius: float = 0.0,
+    core_pressure: float = 0.0,
     threads: int = 0,
 ) -> _core.Simulation:
     """A simulation of an arbitrary :class:`~hpm_rs.geometry.ParticleSet` (the path of
@@ -202,6 +210,8 @@ def particle_simulation(
         integrator=integrator,
         ordering=ordering,
         tolerance=tolerance,
+        core_radius=core_radius,
+        core_pressure=core_pressure,
     )
 
 

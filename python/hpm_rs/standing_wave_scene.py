@@ -156,6 +156,19 @@ class StandingWave(FluidSceneSpec):
             default=2.0,
             help="simulated seconds of relaxation for --lattice relaxed (2)",
         )
+        parser.add_argument(
+            "--core-radius",
+            type=float,
+            default=0.0,
+            help="radius of the short-range repulsion against particle pairing, in "
+            "spacings (0: off)",
+        )
+        parser.add_argument(
+            "--core-pressure",
+            type=float,
+            default=0.0,
+            help="pressure scale of the short-range repulsion, Pa (0: off)",
+        )
 
     def parameters(self, args: argparse.Namespace) -> dict[str, Any]:
         return {
@@ -169,6 +182,8 @@ class StandingWave(FluidSceneSpec):
             "slab_layers": args.slab_layers,
             "lattice": args.lattice,
             "relax_time": args.relax_time,
+            "core_radius": args.core_radius,
+            "core_pressure": args.core_pressure,
         }
 
     def build(self, params: dict[str, Any]) -> _core.Simulation:
@@ -192,6 +207,8 @@ class StandingWave(FluidSceneSpec):
             tolerance=p["tolerance"],
             lattice=p.get("lattice", "square"),
             relax_time=p.get("relax_time", 2.0),
+            core_radius=p.get("core_radius", 0.0),
+            core_pressure=p.get("core_pressure", 0.0),
         )
 
     def start(self, sim: Any, params: dict[str, Any]) -> surface.SurfaceProbe:

@@ -34,6 +34,11 @@ pub struct Geometry<const D: usize> {
     pub c: Vec<f64>,
     /// `∂g_i/∂q_i`.
     pub g_self: Vec<Vector<D>>,
+    /// Force of the core repulsion on each fluid particle (empty when it is off).
+    pub core_force: Vec<Vector<D>>,
+    /// Core-repulsion energy per fluid particle: half of each fluid pair's, all of each
+    /// wall pair's (empty when it is off).
+    pub core_energy: Vec<f64>,
     /// The positions of the mobile particles this geometry was computed at, exactly as
     /// given (possibly unwrapped), so that a checkpoint can reproduce it bit for bit.
     pub source: Vec<Vector<D>>,
@@ -121,6 +126,38 @@ impl PlanarWall {
     }
 }
 
+/// A short-range repulsive pair potential, part of `U(q)`:
+/// `φ(r) = P_c V̄ (1 − r/r_c)⁴` for `r < r_c` (zero beyond, C³ at `r_c`), with `V̄` the mean
+/// volume of the pair (the fluid particle's own for a wall pair). It is inert while
+/// particles keep their spacing (`r_c` below the nearest-neighbour distance) and stops the
+/// pairing of particles that the density constraint alone does not resist: a smooth kernel
+/// has `f'(0) = 0`, so the constraint force between two close particles vanishes with
+/// their distance. Being a term of the Lagrangian, it keeps energy, momentum and angular
+/// momentum.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CoreRepulsion {
+    /// Radius `r_c`.
+    pub radius: f64,
+    /// Pressure scale `P_c`.
+    pub pressure: f64,
+}
+
+impl CoreRepulsion {
+    /// `(φ(r)/V̄, φ'(r)/V̄)`.
+    #[inline]
+    pub fn value_and_derivative(&self, r: f64) -> (f64, f64) {
+        if r >= self.radius {
+            return (0.0, 0.0);
+        }
+        let s = 1.0 - r / self.radius;
+        let s3 = s * s * s;
+        (
+            self.pressure * s3 * s,
+            -4.0 * self.pressure * s3 / self.radius,
+        )
+    }
+}
+
 /// The static description of the fluid: masses, volumes, reference densities.
 #[derive(Clone, Debug)]
 pub struct FluidModel<const D: usize> {
@@ -135,9 +172,65 @@ pub struct FluidModel<const D: usize> {
     /// `ρ0_i` (fluid particles).
     pub rho0: Vec<f64>,
     pub planar_walls: Vec<PlanarWall>,
+    /// Short-range repulsion between particles (off: `None`).
+    pub core: Option<CoreRepulsion>,
 }
 
 impl<const D: usize> FluidModel<D> {
+    /// Core-repulsion force and energy of each fluid particle at `q` (see
+    /// [`CoreRepulsion`]); the vectors are emptied when the repulsion is off.
+    pub fn core_forces(
+        &self,
+        q: &[Vector<D>],
+        nl: &NeighborList,
+        force: &mut Vec<Vector<D>>,
+        energy: &mut Vec<f64>,
+    ) {
+        let Some(core) = self.core else {
+            force.clear();
+            energy.clear();
+            return;
+        };
+        let nm = self.n_mobile;
+        force.resize(nm, Vector::<D>::zeros());
+        energy.resize(nm, 0.0);
+        let rc2 = core.radius * core.radius;
+        force
+            .par_iter_mut()
+            .zip(energy.par_iter_mut())
+            .enumerate()
+            .for_each(|(i, (f, e))| {
+                let qi = q[i];
+                let mut acc = Vector::<D>::zeros();
+                let mut en = 0.0;
+                for &j in nl.of(i) {
+                    let j = j as usize;
+                    if j == i {
+                        continue;
+                    }
+                    let d = self.domain.min_image(q[j] - qi);
+                    let r2 = d.norm_squared();
+                    if r2 >= rc2 {
+                        continue;
+                    }
+                    let r = r2.sqrt();
+                    let (phi, dphi) = core.value_and_derivative(r);
+                    let (vbar, share) = if j < nm {
+                        (0.5 * (self.volume[i] + self.volume[j]), 0.5)
+                    } else {
+                        (self.volume[i], 1.0)
+                    };
+                    en += share * vbar * phi;
+                    // F_i = −∂φ/∂q_i = φ'(r) (q_j − q_i)/r.
+                    if r > 0.0 {
+                        acc += d * (vbar * dphi / r);
+                    }
+                }
+                *f = acc;
+                *e = en;
+            });
+    }
+
     /// Densities only, at configuration `q` (all particles), for the Newton iterations.
     pub fn density(&self, q: &[Vector<D>], nl: &NeighborList, rho: &mut [f64]) {
         let k = &self.kernel;
@@ -221,6 +314,7 @@ impl<const D: usize> FluidModel<D> {
                 *c = self.volume[i] * self.rho0[i] / (acc * acc);
                 *gs = -grad * *c;
             });
+        self.core_forces(q, nl, &mut geom.core_force, &mut geom.core_energy);
     }
 
     /// `out_k = (Gᵀ λ)_k = Σ_i λ_i ∂g_i/∂q_k` for fluid `k`; `active` masks the constraints.

@@ -16,7 +16,8 @@ use crate::diagnostics::{timed, PhaseTimers, StepDiagnostics};
 use crate::domain::Domain;
 use crate::error::{invalid, HpmError, Result};
 use crate::fluid::{
-    assemble_newton_matrix, newton_diagonal, newton_pattern, FluidModel, Geometry, PlanarWall,
+    assemble_newton_matrix, newton_diagonal, newton_pattern, CoreRepulsion, FluidModel, Geometry,
+    PlanarWall,
 };
 use crate::kernel::{Kernel, KernelKind};
 use crate::neighbors::NeighborList;
@@ -110,6 +111,11 @@ pub struct Config<const D: usize> {
     pub anderson: usize,
     /// Newton iterations after which the exact (nonsymmetric) Jacobian is used.
     pub exact_newton_after: usize,
+    /// Radius of the core repulsion in units of `spacing` (0: off), see
+    /// [`crate::fluid::CoreRepulsion`].
+    pub core_radius: f64,
+    /// Pressure scale of the core repulsion (Pa in SI units; 0: off).
+    pub core_pressure: f64,
 }
 
 impl<const D: usize> Config<D> {
@@ -138,6 +144,8 @@ impl<const D: usize> Config<D> {
             anderson: 4,
             exact_newton_after: 10,
             threads: 0,
+            core_radius: 0.0,
+            core_pressure: 0.0,
         }
     }
 
@@ -198,6 +206,18 @@ impl<const D: usize> Config<D> {
         }
         if self.cg_max_iterations == 0 {
             return invalid("cg_max_iterations must be positive");
+        }
+        if !(self.core_radius.is_finite() && (0.0..1.0).contains(&self.core_radius)) {
+            return invalid(format!(
+                "core radius must lie in [0, 1) particle spacings, got {}",
+                self.core_radius
+            ));
+        }
+        if !(self.core_pressure.is_finite() && self.core_pressure >= 0.0) {
+            return invalid(format!(
+                "core pressure must be finite and non-negative, got {}",
+                self.core_pressure
+            ));
         }
         if let Some(r) = self.rest_density {
             if !(r.is_finite() && r > 0.0) {
@@ -635,6 +655,12 @@ impl<const D: usize> Simulation<D> {
             volume,
             rho0: vec![0.0; n_mobile],
             planar_walls,
+            core: (config.core_radius > 0.0 && config.core_pressure > 0.0).then_some(
+                CoreRepulsion {
+                    radius: config.core_radius * config.spacing,
+                    pressure: config.core_pressure,
+                },
+            ),
         };
         let config_anderson = config.anderson;
         let mut sim = Self {
@@ -751,7 +777,15 @@ impl<const D: usize> Simulation<D> {
         }
         // … and take the multiplier that keeps a half kick of gravity tangent as the
         // initial pressure and Newton warm start (hydrostatic for a fluid at rest).
-        let g: Vec<Vector<D>> = vec![gravity * (0.5 * dt); nm];
+        let g: Vec<Vector<D>> = (0..nm)
+            .map(|i| {
+                let g = gravity * (0.5 * dt);
+                match self.geom.core_force.get(i) {
+                    Some(c) => g + c * (0.5 * dt / self.model.mass[i]),
+                    None => g,
+                }
+            })
+            .collect();
         self.model.gradient_times(&self.nl, &self.geom, &g, &mut b);
         for x in b.iter_mut() {
             *x *= 2.0 / dt;
@@ -1179,24 +1213,43 @@ impl<const D: usize> Simulation<D> {
         }
     }
 
-    fn step_inner(&mut self, attempt: u32) -> Result<StageStats> {
-        let nm = self.model.n_mobile;
-        let dt = self.stage_dt;
-        let half_skin = 0.5 * self.config.skin * self.model.kernel.radius();
+    /// `q* = qⁿ + Δt M⁻¹ (pⁿ + Δt/2 F(qⁿ))`, F from gravity and the core repulsion.
+    fn free_flight(&mut self, dt: f64) {
         let gravity = self.config.gravity;
-        let kick = |p: &Vector<D>, m: f64| p + gravity * (0.5 * dt * m);
-        self.resize_scratch();
-        // 1. Free flight under gravity: q* = qⁿ + Δt M⁻¹ (pⁿ + Δt/2 F).
         let mass = &self.model.mass;
+        let geom = &self.geom;
         timed(&mut self.timers.kicks, || {
             self.scratch
                 .q_star
                 .par_iter_mut()
                 .enumerate()
                 .for_each(|(i, qs)| {
-                    *qs = self.q[i] + kick(&self.dynamics.p[i], mass[i]) * (dt / mass[i])
+                    let mut p = self.dynamics.p[i] + gravity * (0.5 * dt * mass[i]);
+                    if let Some(c) = geom.core_force.get(i) {
+                        p += c * (0.5 * dt);
+                    }
+                    *qs = self.q[i] + p * (dt / mass[i]);
                 });
         });
+    }
+
+    fn step_inner(&mut self, attempt: u32) -> Result<StageStats> {
+        let nm = self.model.n_mobile;
+        let dt = self.stage_dt;
+        let half_skin = 0.5 * self.config.skin * self.model.kernel.radius();
+        let gravity = self.config.gravity;
+        // Half kick by the forces of U: gravity, and the core repulsion held by the
+        // geometry of the configuration (empty when it is off).
+        let kick = |geom: &Geometry<D>, i: usize, p: &Vector<D>, m: f64| {
+            let p = p + gravity * (0.5 * dt * m);
+            match geom.core_force.get(i) {
+                Some(c) => p + c * (0.5 * dt),
+                None => p,
+            }
+        };
+        self.resize_scratch();
+        // 1. Free flight: q* = qⁿ + Δt M⁻¹ (pⁿ + Δt/2 F(qⁿ)).
+        self.free_flight(dt);
         // The lists must hold every pair that can come within the support during the step.
         let predicted = self.max_displacement(&self.scratch.q_star);
         if !predicted.is_finite() {
@@ -1215,6 +1268,10 @@ impl<const D: usize> Simulation<D> {
             });
             self.geom = geom;
             rebuilt = true;
+            // F(qⁿ) from the new geometry, so that both half kicks use the same one.
+            if self.model.core.is_some() {
+                self.free_flight(dt);
+            }
         }
         self.ensure_preconditioner(false)?;
         // 2. Newton–Raphson for λ^{n+1/2} (with an active set in the unilateral mode).
@@ -1256,8 +1313,9 @@ impl<const D: usize> Simulation<D> {
         let mass = &self.model.mass;
         timed(&mut self.timers.kicks, || {
             let s = &mut self.scratch;
+            let geom = &self.geom;
             s.p_half.par_iter_mut().enumerate().for_each(|(i, ph)| {
-                *ph = kick(&self.dynamics.p[i], mass[i]) - s.force[i] * (0.5 * dt);
+                *ph = kick(geom, i, &self.dynamics.p[i], mass[i]) - s.force[i] * (0.5 * dt);
             });
         });
         // 4. Geometry at q^{n+1}, then the momentum projection for λ^{n+1}.
@@ -1301,10 +1359,11 @@ impl<const D: usize> Simulation<D> {
             {
                 let mass = &self.model.mass;
                 let s = &mut self.scratch;
+                let geom = &self.geom_new;
                 s.velocity
                     .par_iter_mut()
                     .enumerate()
-                    .for_each(|(i, v)| *v = kick(&s.p_half[i], mass[i]) / mass[i]);
+                    .for_each(|(i, v)| *v = kick(geom, i, &s.p_half[i], mass[i]) / mass[i]);
                 self.model
                     .gradient_times(&self.nl, &self.geom_new, &s.velocity, &mut s.rhs);
                 s.rhs.iter_mut().for_each(|r| *r *= 2.0 / dt);
@@ -1354,8 +1413,9 @@ impl<const D: usize> Simulation<D> {
             self.model
                 .gradient_transpose(&self.nl, &self.geom_new, &mu, &mut self.scratch.force);
             let s = &mut self.scratch;
+            let geom = &self.geom_new;
             s.p_new.par_iter_mut().enumerate().for_each(|(i, pn)| {
-                *pn = kick(&s.p_half[i], mass[i]) - s.force[i] * (0.5 * dt);
+                *pn = kick(geom, i, &s.p_half[i], mass[i]) - s.force[i] * (0.5 * dt);
             });
         });
         let finite = self
@@ -1573,6 +1633,9 @@ impl<const D: usize> Simulation<D> {
                 ang[1] += q[2] * p[0] - q[0] * p[2];
                 ang[2] += q[0] * p[1] - q[1] * p[0];
             }
+        }
+        for e in &self.geom.core_energy {
+            ep += e;
         }
         StepDiagnostics {
             step: self.step,

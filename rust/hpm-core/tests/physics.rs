@@ -2,8 +2,8 @@
 //! hydrostatics, 2D and 3D, failure semantics.
 
 use hpm_core::fluid::{
-    assemble_newton_matrix, assemble_newton_matrix_by_merge, newton_pattern, FluidModel, Geometry,
-    PlanarWall,
+    assemble_newton_matrix, assemble_newton_matrix_by_merge, newton_pattern, CoreRepulsion,
+    FluidModel, Geometry, PlanarWall,
 };
 use hpm_core::neighbors::NeighborList;
 use hpm_core::scenes::StandingWave;
@@ -134,6 +134,7 @@ fn jacobian_check<const D: usize>(walls: Vec<PlanarWall>, periodic: [bool; D]) {
         volume: vec![dx.powi(D as i32); n_mobile],
         rho0: vec![1.0; n_mobile],
         planar_walls: walls,
+        core: None,
     };
     let nl = NeighborList::build(&q, n_mobile, &model.domain, kernel.radius() * 1.2).unwrap();
     let mut rho = vec![0.0; n_mobile];
@@ -231,6 +232,182 @@ fn jacobian_check<const D: usize>(walls: Vec<PlanarWall>, periodic: [bool; D]) {
         worst < 1e-12 * scale,
         "A x vs G M⁻¹ Gᵀ x: {worst:e} of {scale:e}"
     );
+}
+
+/// The core repulsion's force is minus the gradient of its energy (central differences),
+/// for fluid pairs, wall pairs and pairs across a periodic seam; it vanishes beyond `r_c`.
+fn core_gradient_check<const D: usize>() {
+    let dx = 0.1;
+    let mut seed = 987u64;
+    let mut rnd = || {
+        seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+    };
+    let n_side = 5;
+    let layers = if D == 2 { 1 } else { 3 };
+    let mut q = Vec::new();
+    for k in 0..n_side * n_side * layers {
+        let mut x = Vector::<D>::zeros();
+        // Strong jitter: many pairs come closer than r_c = 0.9 dx.
+        x[0] = (k % n_side) as f64 * dx + 0.8 * dx * rnd();
+        x[1] = ((k / n_side) % n_side) as f64 * dx + 0.8 * dx * rnd() + 0.05;
+        if D == 3 {
+            x[2] = (k / (n_side * n_side)) as f64 * dx + 0.8 * dx * rnd();
+        }
+        q.push(x);
+    }
+    let n_mobile = q.len();
+    for k in 0..n_side {
+        let mut x = Vector::<D>::zeros();
+        x[0] = k as f64 * dx + 0.3 * dx;
+        x[1] = 0.0;
+        q.push(x);
+    }
+    let mut periodic = [false; D];
+    periodic[0] = true;
+    let mut hi = Vector::<D>::repeat(10.0);
+    hi[0] = n_side as f64 * dx;
+    let lo = Vector::<D>::repeat(-10.0);
+    let mut lo = lo;
+    lo[0] = 0.0;
+    let domain = Domain::new(lo, hi, periodic).unwrap();
+    for x in q.iter_mut() {
+        *x = domain.wrap(*x);
+    }
+    let core = CoreRepulsion {
+        radius: 0.9 * dx,
+        pressure: 250.0,
+    };
+    let model = FluidModel {
+        kernel: Kernel::<D>::new(KernelKind::WendlandC2, 1.5 * dx).unwrap(),
+        domain,
+        mass: vec![1.0; q.len()],
+        n_mobile,
+        volume: (0..n_mobile)
+            .map(|i| dx.powi(D as i32) * (1.0 + 0.2 * (i % 2) as f64))
+            .collect(),
+        rho0: vec![1.0; n_mobile],
+        planar_walls: Vec::new(),
+        core: Some(core),
+    };
+    let nl = NeighborList::build(&q, n_mobile, &model.domain, 1.5 * dx).unwrap();
+    let energy = |q: &[Vector<D>]| {
+        let (mut f, mut e) = (Vec::new(), Vec::new());
+        model.core_forces(q, &nl, &mut f, &mut e);
+        e.iter().sum::<f64>()
+    };
+    let (mut force, mut per) = (Vec::new(), Vec::new());
+    model.core_forces(&q, &nl, &mut force, &mut per);
+    let active = per.iter().filter(|&&e| e > 0.0).count();
+    assert!(
+        active > n_mobile / 4,
+        "only {active} particles feel the core"
+    );
+    // Energy by brute force over all pairs (minimum image), fluid pairs once.
+    let mut brute = 0.0;
+    for i in 0..n_mobile {
+        for j in (i + 1)..q.len() {
+            let r = model.domain.min_image(q[j] - q[i]).norm();
+            let (phi, _) = core.value_and_derivative(r);
+            let vbar = if j < n_mobile {
+                0.5 * (model.volume[i] + model.volume[j])
+            } else {
+                model.volume[i]
+            };
+            brute += vbar * phi;
+        }
+    }
+    let total = energy(&q);
+    assert!((total - brute).abs() <= 1e-12 * brute, "{total} vs {brute}");
+    let h = 1e-7;
+    let mut worst: f64 = 0.0;
+    let scale = force.iter().map(|f| f.norm()).fold(0.0, f64::max);
+    for i in 0..n_mobile {
+        for a in 0..D {
+            let mut qp = q.clone();
+            let mut qm = q.clone();
+            qp[i][a] += h;
+            qm[i][a] -= h;
+            let fd = -(energy(&qp) - energy(&qm)) / (2.0 * h);
+            worst = worst.max((fd - force[i][a]).abs());
+        }
+    }
+    assert!(
+        worst < 1e-6 * scale,
+        "core force off by {worst} (scale {scale})"
+    );
+    let off = CoreRepulsion {
+        radius: 0.6 * dx,
+        pressure: 0.0,
+    };
+    assert_eq!(off.value_and_derivative(0.1 * dx), (0.0, 0.0));
+    assert_eq!(core.value_and_derivative(0.9 * dx), (0.0, 0.0));
+}
+
+#[test]
+fn core_repulsion_force_is_the_exact_gradient_of_its_energy() {
+    core_gradient_check::<2>();
+    core_gradient_check::<3>();
+}
+
+#[test]
+fn core_repulsion_keeps_energy_and_momentum_and_parts_close_particles() {
+    // A spinning drop with one particle pushed up against its neighbour, inside r_c.
+    let dx = 0.05;
+    let mut input = spinning_drop(6, dx);
+    let n = input.positions.len();
+    let (a, b) = (n / 2, n / 2 + 1);
+    input.positions[b] = input.positions[a] + Vector::<2>::new(0.3 * dx, 0.0);
+    let mut cfg = Config::<2>::new(dx, 1e-3);
+    cfg.core_radius = 0.5;
+    cfg.core_pressure = 2000.0;
+    cfg.threads = 2;
+    let mut sim = Simulation::new(input, Domain::open(), cfg).unwrap();
+    let start = sim.positions();
+    let r0 = (start[b] - start[a]).norm();
+    sim.advance(100).unwrap();
+    let h = sim.history();
+    let (first, last) = (&h[0], h.last().unwrap());
+    for k in 0..2 {
+        assert!((first.momentum[k] - last.momentum[k]).abs() < 1e-11);
+    }
+    assert!((first.angular_momentum[2] - last.angular_momentum[2]).abs() < 1e-11);
+    let emax = h
+        .iter()
+        .map(|d| (d.e_total - first.e_total).abs())
+        .fold(0.0, f64::max);
+    assert!(
+        emax < 1e-5 * first.e_kinetic,
+        "energy error {emax} of {}",
+        first.e_kinetic
+    );
+    // The core energy is part of the potential from the start.
+    assert!(first.e_potential > 0.0, "core energy {}", first.e_potential);
+    // Without the core the pair closes in further (to 0.23 dx); with it, it parts.
+    let end = sim.positions();
+    let r1 = (end[b] - end[a]).norm();
+    assert!(
+        r1 > 0.5 * dx && r1 > r0,
+        "the pair stayed at {r1} (from {r0})"
+    );
+    let mut cfg = Config::<2>::new(dx, 1e-3);
+    cfg.core_radius = 0.5;
+    cfg.core_pressure = 0.0;
+    assert!(Simulation::new(spinning_drop(6, dx), Domain::open(), cfg).is_ok());
+    let mut bad = Config::<2>::new(dx, 1e-3);
+    bad.core_radius = 1.0;
+    let e = Simulation::new(spinning_drop(2, dx), Domain::open(), bad)
+        .err()
+        .unwrap();
+    assert!(e.to_string().contains("core radius"), "{e}");
+    let mut bad = Config::<2>::new(dx, 1e-3);
+    bad.core_pressure = f64::NAN;
+    let e = Simulation::new(spinning_drop(2, dx), Domain::open(), bad)
+        .err()
+        .unwrap();
+    assert!(e.to_string().contains("core pressure"), "{e}");
 }
 
 #[test]
@@ -807,6 +984,27 @@ fn a_restored_checkpoint_continues_bit_for_bit() {
         Simulation::new(input, domain, cfg).unwrap()
     };
     assert_resume_is_bitwise(&cg, 9, 20);
+    // The core repulsion, active in the collapsing column (its force is part of the
+    // restored geometry).
+    let core = |threads: usize| {
+        let (input, domain) = dam_break(0.05);
+        let mut cfg = Config::<2>::new(0.05, 2e-3);
+        cfg.gravity[1] = -9.81;
+        cfg.free_surface = hpm_core::FreeSurface::Unilateral;
+        cfg.core_radius = 0.95;
+        cfg.core_pressure = 200.0;
+        cfg.threads = threads;
+        Simulation::new(input, domain, cfg).unwrap()
+    };
+    let mut probe = core(2);
+    probe.advance(110).unwrap();
+    let mut plain = dam(2);
+    plain.advance(110).unwrap();
+    assert!(
+        probe.positions() != plain.positions(),
+        "the core never acted"
+    );
+    assert_resume_is_bitwise(&core, 61, 110);
 }
 
 #[test]

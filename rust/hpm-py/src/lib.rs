@@ -208,6 +208,8 @@ fn build<const D: usize>(
     cfg.skin = config.skin;
     cfg.threads = config.threads;
     cfg.integrator = Integrator::parse(&config.integrator).map_err(to_py)?;
+    cfg.core_radius = config.core_radius;
+    cfg.core_pressure = config.core_pressure;
     let input = ParticleInput {
         positions: q,
         velocities: v,
@@ -232,6 +234,8 @@ struct ConfigArgs {
     skin: f64,
     threads: usize,
     integrator: String,
+    core_radius: f64,
+    core_pressure: f64,
 }
 
 fn vec2d<'py, const D: usize>(
@@ -412,7 +416,7 @@ impl Simulation {
         tolerance=1e-10, max_newton=50, free_surface="reference".to_string(),
         rest_density=None, linear_solver="cholesky".to_string(), skin=0.3, threads=0,
         volumes=None, planar_walls=None, integrator="rattle".to_string(),
-        ordering="nested-dissection".to_string()
+        ordering="nested-dissection".to_string(), core_radius=0.0, core_pressure=0.0
     ))]
     #[allow(clippy::too_many_arguments)]
     fn new(
@@ -440,6 +444,8 @@ impl Simulation {
         planar_walls: Option<Vec<(usize, f64, i32, usize)>>,
         integrator: String,
         ordering: String,
+        core_radius: f64,
+        core_pressure: f64,
     ) -> PyResult<Self> {
         let positions: PyArrayLike2<'_, f64, AllowTypeChange> =
             real_numbers(positions, "positions", false)?.extract()?;
@@ -496,6 +502,8 @@ impl Simulation {
             skin,
             threads,
             integrator,
+            core_radius,
+            core_pressure,
         };
         let walls = planar_walls.unwrap_or_default();
         macro_rules! build_dim {
@@ -724,6 +732,8 @@ impl Simulation {
             d.set_item("linear_solver", c.linear_solver.name())?;
             d.set_item("ordering", c.ordering.name())?;
             d.set_item("integrator", c.integrator.name())?;
+            d.set_item("core_radius", c.core_radius)?;
+            d.set_item("core_pressure", c.core_pressure)?;
             d.set_item("skin", c.skin)?;
             d.set_item("threads", c.threads)?;
             d.set_item("gravity", c.gravity.as_slice().to_vec())?;
