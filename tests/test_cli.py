@@ -55,6 +55,7 @@ def test_run_standing_wave(tmp_path: Path) -> None:
     assert summary["particles"] > 0 and summary["fluid_particles"] > 0
     for key in (
         "wall_time_s",
+        "setup_time_s",
         "steps_per_second",
         "timers",
         "energy_error_max",
@@ -78,6 +79,8 @@ def test_run_standing_wave_from_a_relaxed_particle_set(tmp_path: Path) -> None:
     assert cli.main(args) == 0
     summary = json.loads((out / "summary.json").read_text())
     assert summary["parameters"]["lattice"] == "relaxed"
+    # The relaxation runs while the scene is built: its time is reported on its own.
+    assert summary["setup_time_s"] > 0.0
     est = summary["surface_estimator"]
     # The stretched columns hold the volume under η0: the level at x = 0 is η0(0) = −A.
     assert est["column_level"] == pytest.approx(-0.1)

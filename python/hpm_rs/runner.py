@@ -456,6 +456,7 @@ def run(
     except ValueError as exc:
         return _setup_failed(out, summary, str(exc))
 
+    setup_start = time.perf_counter()
     try:
         if sim is None:
             sim = spec.build(params)
@@ -470,6 +471,8 @@ def run(
         return _setup_failed(out, summary, "interrupted while setting up", code=1)
     except (ValueError, TypeError, _core.SimulationError) as exc:
         return _setup_failed(out, summary, describe(exc))
+    # Building the scene (for a relaxed lattice, the relaxation run); not in wall_time_s.
+    summary["setup_time_s"] = time.perf_counter() - setup_start
 
     return _loop(
         spec,
