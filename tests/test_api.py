@@ -256,10 +256,11 @@ def test_arrays_of_the_wrong_dtype_are_refused_not_cast() -> None:
     assert sim.n_particles == len(d["masses"])
 
 
-def test_relaxed_still_water_stays_at_rest_where_the_square_lattice_does_not() -> None:
+def test_relaxed_still_water_stays_an_order_of_magnitude_quieter_than_the_lattice() -> None:
     # Under hydrostatic pressure the square lattice is not a stable equilibrium of the
     # discrete Lagrangian: round-off grows into tens of joules of particle motion within
-    # 1.5 s. Kinetic-damping relaxation settles the particles into one that is.
+    # 1.5 s. Kinetic-damping relaxation settles the particles into a much quieter state
+    # (not a strictly stable one: its residual motion still grows about threefold here).
     dx, dt = 0.1, 4e-3
     square = standing_wave_simulation(spacing=dx, dt=dt, amplitude=0.0, threads=1)
     relaxed = standing_wave_simulation(
@@ -269,16 +270,16 @@ def test_relaxed_still_water_stays_at_rest_where_the_square_lattice_does_not() -
     assert relaxed.kinetic_energy() == 0.0
     ke = {}
     for name, sim in (("square", square), ("relaxed", relaxed)):
-        sim.step(50)
-        early = sim.kinetic_energy()
-        sim.step(325)
-        ke[name] = (early, sim.kinetic_energy())
+        sim.step(375)
+        e = sim.diagnostics()["e_kinetic"][1:]
+        # means over the first and the last 50 steps, and the maximum
+        ke[name] = (e[:50].mean(), e[-50:].mean(), e.max())
         assert sim.diagnostics()["residual_max"].max() <= 1e-10
-    assert ke["square"][0] < 1e-6  # still at round-off after 0.2 s ...
-    assert ke["square"][1] > 10.0  # ... and grown by 1.5 s (measured 48.8 J)
-    # The relaxed set keeps what relaxation left (3.3 J after 0.2 s, 3.8 J at 1.5 s).
-    assert ke["relaxed"][1] < 2.0 * ke["relaxed"][0]
-    assert ke["relaxed"][1] < 0.2 * ke["square"][1]
+    assert ke["square"][0] < 1e-6  # still at round-off over the first 0.2 s ...
+    assert ke["square"][1] > 10.0  # ... and grown by 1.5 s (measured 49–62 J)
+    # The relaxed set stays at a few joules (measured 3.2–3.8 J at 1.5 s).
+    assert ke["relaxed"][2] < 0.15 * ke["square"][1]
+    assert ke["relaxed"][1] < 0.1 * ke["square"][1]
 
 
 def test_relaxed_standing_wave_holds_the_water_under_the_initial_surface() -> None:

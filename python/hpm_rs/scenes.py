@@ -64,7 +64,8 @@ def standing_wave_simulation(
     (:meth:`Simulation.relax`) for ``relax_time`` simulated seconds at ``dt``, then every
     column is stretched vertically by ``(h + η0(x))/h`` (masses and volumes with it). The
     square lattice under hydrostatic pressure is not a stable equilibrium of the discrete
-    Lagrangian (``docs/method.md``); the relaxed set is.
+    Lagrangian (``docs/method.md``); the relaxed set is much quieter (its round-off grows
+    an order of magnitude less), though not strictly stable either.
     """
     if lattice not in ("square", "relaxed"):
         raise ValueError(f"lattice must be 'square' or 'relaxed', got {lattice!r}")

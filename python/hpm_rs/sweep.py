@@ -44,6 +44,7 @@ _SKIP = {
     "scene",
     "snapshot_times",
     "wall_time_s",
+    "setup_time_s",
     "steps_per_second",
     "resumed_from_step",
     "error",

@@ -52,6 +52,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     if let Ok(v) = std::env::var("HPM_PROJ_TOL") {
         cfg.projection_tolerance = v.parse()?;
     }
+    if let Ok(v) = std::env::var("HPM_THREADS") {
+        cfg.threads = v.parse()?;
+    }
     if let Ok(v) = std::env::var("HPM_SKIN") {
         cfg.skin = v.parse()?;
     }

@@ -19,6 +19,7 @@ pub mod ordering;
 pub mod scenes;
 pub mod simulation;
 pub mod solver;
+pub mod treesolve;
 
 /// A point or vector in `D` dimensions.
 pub type Vector<const D: usize> = nalgebra::SVector<f64, D>;

@@ -3,19 +3,21 @@
 //!
 //! Two solvers share one matrix storage:
 //! - [`Cholesky`]: faer's sparse `LLᵀ` (AMD or a given ordering, e.g. geometric nested
-//!   dissection; simplicial or supernodal chosen by faer), with the symbolic analysis done once per sparsity pattern and only the
-//!   numeric factorisation repeated;
+//!   dissection; simplicial or supernodal chosen by faer), with the symbolic analysis done
+//!   once per sparsity pattern and only the numeric factorisation repeated; supernodal
+//!   factors are solved with tree-parallel triangular solves ([`crate::treesolve`]);
 //! - [`Pcg`]: preconditioned conjugate gradients on a matrix-free operator with
 //!   deterministic (fixed-order) reductions; preconditioned by a lagged Cholesky factor
 //!   or by the diagonal.
 
 use crate::error::HpmError;
+use crate::treesolve::TreeSolve;
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::llt::factor::LltRegularization;
 use faer::perm::PermRef;
 use faer::sparse::linalg::cholesky::{
     factorize_symbolic_cholesky, CholeskySymbolicParams, LltRef, SymbolicCholesky,
-    SymmetricOrdering,
+    SymbolicCholeskyRaw, SymmetricOrdering,
 };
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
 use faer::{Conj, MatMut, Par, Side};
@@ -132,6 +134,8 @@ pub struct Cholesky {
     solve_mem: MemBuffer,
     par: Par,
     factored: bool,
+    /// Tree-parallel solves (supernodal factors whose tree splits into pieces).
+    tree: Option<TreeSolve>,
 }
 
 impl Cholesky {
@@ -173,6 +177,10 @@ impl Cholesky {
             MemBuffer::try_new(factor_req).map_err(|_| "out of memory for factorisation")?;
         let solve_mem = MemBuffer::try_new(solve_req).map_err(|_| "out of memory for solves")?;
         let l_values = vec![0.0; symbolic.len_val()];
+        let tree = match symbolic.raw() {
+            SymbolicCholeskyRaw::Supernodal(sn) => TreeSolve::new(sn),
+            SymbolicCholeskyRaw::Simplicial(_) => None,
+        };
         Ok(Self {
             symbolic,
             l_values,
@@ -180,6 +188,7 @@ impl Cholesky {
             solve_mem,
             par,
             factored: false,
+            tree,
         })
     }
 
@@ -208,8 +217,27 @@ impl Cholesky {
         Ok(())
     }
 
-    /// Solves `A x = b` in place.
+    /// Number of independent pieces of the tree-parallel solves (0: faer's sequential solve).
+    pub fn solve_pieces(&self) -> usize {
+        self.tree.as_ref().map_or(0, |t| t.pieces())
+    }
+
+    /// Solves `A x = b` in place: by the tree-parallel solves where the factor allows them
+    /// (the same result for any thread count), otherwise by faer's solve.
     pub fn solve_in_place(&mut self, rhs: &mut [f64]) {
+        debug_assert!(self.factored);
+        if let (Some(tree), SymbolicCholeskyRaw::Supernodal(sn)) =
+            (self.tree.as_mut(), self.symbolic.raw())
+        {
+            let perm = self.symbolic.perm().map(|p| p.arrays());
+            tree.solve_in_place(sn, &self.l_values, perm, rhs);
+            return;
+        }
+        self.solve_in_place_sequential(rhs);
+    }
+
+    /// Solves `A x = b` in place by faer's sequential supernodal (or simplicial) solve.
+    pub fn solve_in_place_sequential(&mut self, rhs: &mut [f64]) {
         debug_assert!(self.factored);
         let n = rhs.len();
         let llt = LltRef::new(&self.symbolic, &self.l_values);

@@ -540,11 +540,12 @@ fn still_tank_stays_at_rest_with_pressure_balancing_gravity() {
 }
 
 #[test]
-fn relaxation_turns_the_unstable_lattice_into_a_stable_rest_state() {
+fn relaxation_makes_the_rest_state_an_order_of_magnitude_quieter() {
     // Under hydrostatic pressure the square lattice is an unstable equilibrium of the
     // discrete Lagrangian (the constraint forces' geometric stiffness Σ λ_i ∇²g_i is
     // negative for some particle-scale shear modes): round-off grows into tens of joules.
-    // Kinetic damping settles the particles into a stable one.
+    // Kinetic damping settles the particles into a much quieter state; it is not a strictly
+    // stable one either (its residual motion still grows, about threefold over 1.5 s here).
     let scene = StandingWave {
         spacing: 0.1,
         amplitude: 0.0,
@@ -557,29 +558,24 @@ fn relaxation_turns_the_unstable_lattice_into_a_stable_rest_state() {
     assert!(resets > 10, "{resets} resets");
     relaxed.zero_momenta();
     assert_eq!(relaxed.kinetic_energy(), 0.0);
+    // Kinetic energy averaged over the first and the last 50 of 375 steps, and its maximum.
     let mut ke = Vec::new();
     for sim in [&mut square, &mut relaxed] {
-        sim.advance(50).unwrap();
-        let early = sim.kinetic_energy();
-        sim.advance(325).unwrap();
-        ke.push((early, sim.kinetic_energy()));
-        assert!(sim.history().iter().all(|d| d.residual_max <= 1e-10));
+        sim.clear_history();
+        sim.advance(375).unwrap();
+        let h = sim.history();
+        let mean = |d: &[hpm_core::StepDiagnostics]| {
+            d.iter().map(|d| d.e_kinetic).sum::<f64>() / d.len() as f64
+        };
+        let max = h.iter().map(|d| d.e_kinetic).fold(0.0, f64::max);
+        ke.push((mean(&h[..50]), mean(&h[h.len() - 50..]), max));
+        assert!(h.iter().all(|d| d.residual_max <= 1e-10));
     }
+    let (sq, rx) = (ke[0], ke[1]);
+    assert!(sq.0 < 1e-6 && sq.1 > 10.0, "square lattice {sq:?}");
     assert!(
-        ke[0].0 < 1e-6 && ke[0].1 > 10.0,
-        "square lattice {:?}",
-        ke[0]
-    );
-    assert!(
-        ke[1].1 < 0.2 * ke[0].1,
-        "relaxed {:?} square {:?}",
-        ke[1],
-        ke[0]
-    );
-    assert!(
-        ke[1].1 < 2.0 * ke[1].0 + 1e-3,
-        "relaxed set grows {:?}",
-        ke[1]
+        rx.2 < 0.15 * sq.1 && rx.1 < 0.1 * sq.1,
+        "relaxed {rx:?} square {sq:?}"
     );
 }
 
