@@ -63,6 +63,66 @@ fn block<'a>(
     MatRef::from_column_major_slice(vals, vals.len() / ncols, ncols)
 }
 
+/// Forward step of supernode `s`: `x_s ← L_ss⁻¹ x_s`, then `tmp ← L_below x_s` (to be
+/// subtracted from the rows of the returned pattern).
+fn forward_block<'a>(
+    sym: &'a SymbolicSupernodalCholesky<usize>,
+    values: &[f64],
+    s: usize,
+    xs: &mut [f64],
+    tmp: &mut [f64],
+) -> &'a [usize] {
+    let l = block(sym, values, s);
+    let size = l.ncols();
+    let pattern = sym.supernode(s).pattern();
+    let (l_top, l_bot) = l.split_at_row(size);
+    let mut xt = MatMut::from_column_major_slice_mut(xs, size, 1);
+    solve_lower_triangular_in_place(l_top, xt.as_mut(), Par::Seq);
+    matmul(
+        MatMut::from_column_major_slice_mut(&mut tmp[..pattern.len()], pattern.len(), 1),
+        Accum::Replace,
+        l_bot,
+        xt.as_ref(),
+        1.0,
+        Par::Seq,
+    );
+    pattern
+}
+
+/// Backward step of supernode `s`, with `tmp` holding `x` at its pattern rows:
+/// `x_s ← L_ssᵀ⁻¹ (x_s − L_belowᵀ tmp)`.
+fn backward_block(
+    sym: &SymbolicSupernodalCholesky<usize>,
+    values: &[f64],
+    s: usize,
+    xs: &mut [f64],
+    tmp: &[f64],
+) {
+    let l = block(sym, values, s);
+    let size = l.ncols();
+    let np = sym.supernode(s).pattern().len();
+    let (l_top, l_bot) = l.split_at_row(size);
+    let mut xt = MatMut::from_column_major_slice_mut(xs, size, 1);
+    matmul(
+        xt.as_mut(),
+        Accum::Add,
+        l_bot.transpose(),
+        MatRef::from_column_major_slice(&tmp[..np], np, 1),
+        -1.0,
+        Par::Seq,
+    );
+    solve_upper_triangular_in_place(l_top.transpose(), xt.as_mut(), Par::Seq);
+}
+
+/// Columns of supernode `s`, relative to `offset`.
+fn cols(
+    sym: &SymbolicSupernodalCholesky<usize>,
+    s: usize,
+    offset: usize,
+) -> std::ops::Range<usize> {
+    sym.supernode_begin()[s] - offset..sym.supernode_end()[s] - offset
+}
+
 impl TreeSolve {
     /// The schedule for `sym`; `None` when the tree offers no independent pieces.
     pub fn new(sym: &SymbolicSupernodalCholesky<usize>) -> Option<Self> {
@@ -235,24 +295,9 @@ impl TreeSolve {
             scr.top.iter_mut().for_each(|v| *v = 0.0);
             let c0 = piece.cols.start;
             for s in piece.sn.clone() {
-                let l = block(sym, values, s);
-                let size = l.ncols();
-                let start = sym.supernode_begin()[s] - c0;
-                let pattern = sym.supernode(s).pattern();
-                let (l_top, l_bot) = l.split_at_row(size);
-                let mut xt =
-                    MatMut::from_column_major_slice_mut(&mut xl[start..start + size], size, 1);
-                solve_lower_triangular_in_place(l_top, xt.as_mut(), Par::Seq);
-                let tmp = &mut scr.tmp[..pattern.len()];
-                matmul(
-                    MatMut::from_column_major_slice_mut(tmp, pattern.len(), 1),
-                    Accum::Replace,
-                    l_bot,
-                    xt.as_ref(),
-                    1.0,
-                    Par::Seq,
-                );
-                for (&r, &t) in pattern.iter().zip(tmp.iter()) {
+                let pattern =
+                    forward_block(sym, values, s, &mut xl[cols(sym, s, c0)], &mut scr.tmp);
+                for (&r, &t) in pattern.iter().zip(&scr.tmp) {
                     if piece.cols.contains(&r) {
                         xl[r - c0] -= t;
                     } else {
@@ -267,23 +312,8 @@ impl TreeSolve {
             }
         }
         for &s in &self.top {
-            let l = block(sym, values, s);
-            let size = l.ncols();
-            let start = sym.supernode_begin()[s];
-            let pattern = sym.supernode(s).pattern();
-            let (l_top, l_bot) = l.split_at_row(size);
-            let mut xt = MatMut::from_column_major_slice_mut(&mut x[start..start + size], size, 1);
-            solve_lower_triangular_in_place(l_top, xt.as_mut(), Par::Seq);
-            let tmp = &mut self.top_tmp[..pattern.len()];
-            matmul(
-                MatMut::from_column_major_slice_mut(tmp, pattern.len(), 1),
-                Accum::Replace,
-                l_bot,
-                xt.as_ref(),
-                1.0,
-                Par::Seq,
-            );
-            for (&r, &t) in pattern.iter().zip(tmp.iter()) {
+            let pattern = forward_block(sym, values, s, &mut x[cols(sym, s, 0)], &mut self.top_tmp);
+            for (&r, &t) in pattern.iter().zip(&self.top_tmp) {
                 x[r] -= t;
             }
         }
@@ -291,25 +321,11 @@ impl TreeSolve {
 
     fn backward(&mut self, sym: &SymbolicSupernodalCholesky<usize>, values: &[f64], x: &mut [f64]) {
         for &s in self.top.iter().rev() {
-            let l = block(sym, values, s);
-            let size = l.ncols();
-            let start = sym.supernode_begin()[s];
             let pattern = sym.supernode(s).pattern();
-            let (l_top, l_bot) = l.split_at_row(size);
-            let tmp = &mut self.top_tmp[..pattern.len()];
-            for (t, &r) in tmp.iter_mut().zip(pattern) {
+            for (t, &r) in self.top_tmp.iter_mut().zip(pattern) {
                 *t = x[r];
             }
-            let mut xt = MatMut::from_column_major_slice_mut(&mut x[start..start + size], size, 1);
-            matmul(
-                xt.as_mut(),
-                Accum::Add,
-                l_bot.transpose(),
-                MatRef::from_column_major_slice(tmp, pattern.len(), 1),
-                -1.0,
-                Par::Seq,
-            );
-            solve_upper_triangular_in_place(l_top.transpose(), xt.as_mut(), Par::Seq);
+            backward_block(sym, values, s, &mut x[cols(sym, s, 0)], &self.top_tmp);
         }
         for (v, &c) in self.top_x.iter_mut().zip(&self.top_cols) {
             *v = x[c];
@@ -319,30 +335,15 @@ impl TreeSolve {
         run_pieces(&self.pieces, &mut self.scratch, x, 0, &|piece, scr, xl| {
             let c0 = piece.cols.start;
             for s in piece.sn.clone().rev() {
-                let l = block(sym, values, s);
-                let size = l.ncols();
-                let start = sym.supernode_begin()[s] - c0;
                 let pattern = sym.supernode(s).pattern();
-                let (l_top, l_bot) = l.split_at_row(size);
-                let tmp = &mut scr.tmp[..pattern.len()];
-                for (t, &r) in tmp.iter_mut().zip(pattern) {
+                for (t, &r) in scr.tmp.iter_mut().zip(pattern) {
                     *t = if piece.cols.contains(&r) {
                         xl[r - c0]
                     } else {
                         top_x[top_index[r] as usize]
                     };
                 }
-                let mut xt =
-                    MatMut::from_column_major_slice_mut(&mut xl[start..start + size], size, 1);
-                matmul(
-                    xt.as_mut(),
-                    Accum::Add,
-                    l_bot.transpose(),
-                    MatRef::from_column_major_slice(tmp, pattern.len(), 1),
-                    -1.0,
-                    Par::Seq,
-                );
-                solve_upper_triangular_in_place(l_top.transpose(), xt.as_mut(), Par::Seq);
+                backward_block(sym, values, s, &mut xl[cols(sym, s, c0)], &scr.tmp);
             }
         });
     }
