@@ -55,6 +55,28 @@ impl NeighborList {
         domain: &Domain<D>,
         cutoff: f64,
     ) -> Result<Self> {
+        let mut nl = Self::default();
+        nl.rebuild(
+            positions,
+            n_query,
+            domain,
+            cutoff,
+            &mut CellScratch::default(),
+        )?;
+        Ok(nl)
+    }
+
+    /// As [`NeighborList::build`], into this list's storage and `scratch` (nothing is
+    /// allocated once their capacities suffice). The lists are counted, then filled in
+    /// place: the same predicate in both passes, so the result equals `build`'s.
+    pub fn rebuild<const D: usize>(
+        &mut self,
+        positions: &[Vector<D>],
+        n_query: usize,
+        domain: &Domain<D>,
+        cutoff: f64,
+        scratch: &mut CellScratch,
+    ) -> Result<()> {
         if !(cutoff.is_finite() && cutoff > 0.0) {
             return invalid(format!("neighbour cutoff must be positive, got {cutoff}"));
         }
@@ -130,93 +152,130 @@ impl NeighborList {
             }
             k
         };
-        let cell_of: Vec<u32> = positions
-            .par_iter()
-            .map(|q| linear(&cell_coord(q)) as u32)
-            .collect();
+        let CellScratch {
+            cell_of,
+            cell_start,
+            fill,
+            sorted,
+        } = scratch;
+        cell_of.resize(n, 0);
+        cell_of
+            .par_iter_mut()
+            .zip(positions.par_iter())
+            .for_each(|(c, q)| *c = linear(&cell_coord(q)) as u32);
         // Counting sort of particles by cell (deterministic: stable by index).
-        let mut cell_start = vec![0usize; total_cells + 1];
-        for &c in &cell_of {
+        cell_start.clear();
+        cell_start.resize(total_cells + 1, 0);
+        for &c in cell_of.iter() {
             cell_start[c as usize + 1] += 1;
         }
         for k in 0..total_cells {
             cell_start[k + 1] += cell_start[k];
         }
-        let mut fill = cell_start.clone();
-        let mut sorted = vec![0u32; n];
+        fill.clear();
+        fill.extend_from_slice(cell_start);
+        sorted.resize(n, 0);
         for (i, &c) in cell_of.iter().enumerate() {
             sorted[fill[c as usize]] = i as u32;
             fill[c as usize] += 1;
         }
         let cutoff2 = cutoff * cutoff;
-        let stencil: Vec<[isize; D]> = {
-            let mut s = vec![[0isize; D]];
-            for a in 0..D {
-                let span: &[isize] = if ncell[a] == 1 { &[0] } else { &[-1, 0, 1] };
-                s = s
-                    .into_iter()
-                    .flat_map(|o| {
-                        span.iter().map(move |&d| {
-                            let mut o2 = o;
-                            o2[a] = d;
-                            o2
-                        })
-                    })
-                    .collect();
+        // The 3^D stencil of neighbouring cells (1 along axes with a single cell).
+        let span = |a: usize| -> isize {
+            if ncell[a] == 1 {
+                0
+            } else {
+                1
             }
-            s
         };
-        let lists: Vec<Vec<u32>> = (0..n_query)
-            .into_par_iter()
-            .map(|i| {
-                let qi = positions[i];
-                let ci = cell_coord(&qi);
-                let mut out = Vec::with_capacity(32);
-                for off in &stencil {
-                    let mut c = [0usize; D];
-                    let mut valid = true;
-                    for a in 0..D {
-                        let x = ci[a] as isize + off[a];
-                        let m = ncell[a] as isize;
-                        if domain.periodic[a] {
-                            c[a] = x.rem_euclid(m) as usize;
-                        } else if x < 0 || x >= m {
-                            valid = false;
-                        } else {
-                            c[a] = x as usize;
-                        }
-                    }
-                    if !valid {
-                        continue;
-                    }
-                    let k = linear(&c);
-                    for &j in &sorted[cell_start[k]..cell_start[k + 1]] {
-                        let d = domain.min_image(positions[j as usize] - qi);
-                        if d.norm_squared() < cutoff2 {
-                            out.push(j);
-                        }
+        let n_stencil: usize = (0..D).map(|a| 2 * span(a) as usize + 1).product();
+        let (cell_start, sorted) = (&*cell_start, &*sorted);
+        // Calls `visit(j)` for every j within the cutoff of particle i, by cell then index.
+        let for_each_neighbour = |i: usize, visit: &mut dyn FnMut(u32)| {
+            let qi = positions[i];
+            let ci = cell_coord(&qi);
+            for k in 0..n_stencil {
+                let mut rest = k;
+                let mut c = [0usize; D];
+                let mut valid = true;
+                for a in 0..D {
+                    let width = 2 * span(a) as usize + 1;
+                    let off = (rest % width) as isize - span(a);
+                    rest /= width;
+                    let x = ci[a] as isize + off;
+                    let m = ncell[a] as isize;
+                    if domain.periodic[a] {
+                        c[a] = x.rem_euclid(m) as usize;
+                    } else if x < 0 || x >= m {
+                        valid = false;
+                    } else {
+                        c[a] = x as usize;
                     }
                 }
-                out.sort_unstable();
-                out
-            })
-            .collect();
-        let mut start = Vec::with_capacity(n_query + 1);
-        start.push(0);
-        let mut acc = 0;
-        for l in &lists {
-            acc += l.len();
-            start.push(acc);
+                if !valid {
+                    continue;
+                }
+                let cell = linear(&c);
+                for &j in &sorted[cell_start[cell]..cell_start[cell + 1]] {
+                    let d = domain.min_image(positions[j as usize] - qi);
+                    if d.norm_squared() < cutoff2 {
+                        visit(j);
+                    }
+                }
+            }
+        };
+        // Pass 1: counts; then the offsets.
+        self.start.clear();
+        self.start.resize(n_query + 1, 0);
+        self.start[1..]
+            .par_iter_mut()
+            .enumerate()
+            .for_each(|(i, c)| for_each_neighbour(i, &mut |_| *c += 1));
+        for i in 0..n_query {
+            self.start[i + 1] += self.start[i];
         }
-        let mut index = Vec::with_capacity(acc);
-        for l in lists {
-            index.extend_from_slice(&l);
-        }
-        Ok(Self {
-            start,
-            index,
-            cutoff,
-        })
+        // Pass 2: fill each particle's slot range, then sort it.
+        self.index.clear();
+        self.index.resize(self.start[n_query], 0);
+        let out = SharedSlots(self.index.as_mut_ptr());
+        let start = &self.start;
+        (0..n_query).into_par_iter().for_each(|i| {
+            let (a, b) = (start[i], start[i + 1]);
+            // SAFETY: the ranges start[i]..start[i+1] are disjoint and inside `index`
+            // (its length is start[n_query]); each is written by one task only, and the
+            // fill visits exactly the neighbours pass 1 counted.
+            let slots = unsafe { std::slice::from_raw_parts_mut(out.get().add(a), b - a) };
+            let mut k = 0;
+            for_each_neighbour(i, &mut |j| {
+                slots[k] = j;
+                k += 1;
+            });
+            debug_assert_eq!(k, b - a);
+            slots.sort_unstable();
+        });
+        self.cutoff = cutoff;
+        Ok(())
+    }
+}
+
+/// Reusable buffers of the cell-list build.
+#[derive(Clone, Debug, Default)]
+pub struct CellScratch {
+    cell_of: Vec<u32>,
+    cell_start: Vec<usize>,
+    fill: Vec<usize>,
+    sorted: Vec<u32>,
+}
+
+/// The list storage shared by the fill tasks (each writes its own slot range).
+#[derive(Clone, Copy)]
+struct SharedSlots(*mut u32);
+// SAFETY: used only to write disjoint ranges from parallel tasks (see the fill pass).
+unsafe impl Send for SharedSlots {}
+unsafe impl Sync for SharedSlots {}
+impl SharedSlots {
+    fn get(self) -> *mut u32 {
+        self.0
     }
 }
 
@@ -239,6 +298,49 @@ mod tests {
                 .wrapping_add(1442695040888963407);
             (s >> 11) as f64 / (1u64 << 53) as f64
         })
+    }
+
+    #[test]
+    fn rebuild_reuses_its_storage_and_matches_a_fresh_build() {
+        let mut rnd = pseudo_random(2 * 500, 11);
+        let q: Vec<Vector<2>> = (0..500)
+            .map(|_| Vector::<2>::new(rnd.next().unwrap() * 2.0 - 1.0, rnd.next().unwrap()))
+            .collect();
+        let dom = Domain::<2>::new(
+            Vector::<2>::new(-1.0, 0.0),
+            Vector::<2>::new(1.0, 1.0),
+            [true, false],
+        )
+        .unwrap();
+        let mut nl = NeighborList::default();
+        let mut scratch = CellScratch::default();
+        // A larger list first, then smaller ones into the same storage.
+        nl.rebuild(&q, 500, &dom, 0.2, &mut scratch).unwrap();
+        for (n_query, r) in [(400, 0.12), (500, 0.1)] {
+            let moved: Vec<Vector<2>> = q
+                .iter()
+                .map(|x| dom.wrap(x + Vector::<2>::new(0.013, 0.0)))
+                .collect();
+            let index_buffer = nl.index.as_ptr();
+            let cells_buffer = scratch.sorted.as_ptr();
+            nl.rebuild(&moved, n_query, &dom, r, &mut scratch).unwrap();
+            assert_eq!(
+                index_buffer,
+                nl.index.as_ptr(),
+                "the lists were reallocated"
+            );
+            assert_eq!(
+                cells_buffer,
+                scratch.sorted.as_ptr(),
+                "the scratch was reallocated"
+            );
+            let fresh = NeighborList::build(&moved, n_query, &dom, r).unwrap();
+            assert_eq!(nl.start, fresh.start);
+            assert_eq!(nl.index, fresh.index);
+            for i in (0..n_query).step_by(13) {
+                assert_eq!(nl.of(i), brute(&moved, &dom, r, i).as_slice());
+            }
+        }
     }
 
     #[test]

@@ -20,7 +20,7 @@ use crate::fluid::{
     PlanarWall,
 };
 use crate::kernel::{Kernel, KernelKind};
-use crate::neighbors::NeighborList;
+use crate::neighbors::{CellScratch, NeighborList};
 use crate::ordering::{self, nested_dissection};
 use crate::solver::{
     Anderson, Bicgstab, Cholesky, FactorOrdering, LinearSolverKind, Pcg, Stopping, SymmetricMatrix,
@@ -419,6 +419,7 @@ pub struct Simulation<const D: usize> {
     step: u64,
     time: f64,
     nl: NeighborList,
+    cell_scratch: CellScratch,
     slot_owner: Vec<u32>,
     q_at_build: Vec<Vector<D>>,
     geom: Geometry<D>,
@@ -680,6 +681,7 @@ impl<const D: usize> Simulation<D> {
             step: 0,
             time: 0.0,
             nl: NeighborList::default(),
+            cell_scratch: CellScratch::default(),
             slot_owner: Vec::new(),
             q_at_build: Vec::new(),
             geom: Geometry::default(),
@@ -816,7 +818,13 @@ impl<const D: usize> Simulation<D> {
     fn rebuild_neighbors(&mut self) -> Result<()> {
         let cutoff = self.model.kernel.radius() * (1.0 + self.config.skin);
         let t0 = Instant::now();
-        self.nl = NeighborList::build(&self.q, self.model.n_mobile, &self.model.domain, cutoff)?;
+        self.nl.rebuild(
+            &self.q,
+            self.model.n_mobile,
+            &self.model.domain,
+            cutoff,
+            &mut self.cell_scratch,
+        )?;
         self.slot_owner.clear();
         for i in 0..self.nl.len() {
             let len = self.nl.range(i).len();

@@ -27,7 +27,7 @@ use crate::diagnostics::{timed, PhaseTimers};
 use crate::domain::Domain;
 use crate::error::{invalid, HpmError, Result};
 use crate::kernel::{Kernel, KernelKind};
-use crate::neighbors::NeighborList;
+use crate::neighbors::{CellScratch, NeighborList};
 use crate::solver::{Bicgstab, Cholesky, Stopping, SymmetricMatrix};
 use crate::Vector;
 use faer::Par;
@@ -261,6 +261,8 @@ struct Work<const D: usize> {
     /// `∂U/∂q_k` (total potential).
     grad: Vec<Vector<D>>,
     contact: NeighborList,
+    /// Buffers of the contact cell lists, reused across evaluations.
+    cells: CellScratch,
     contact_pairs: u32,
     energies: Energies,
     /// Per particle: external potential and contact pairs counted from it.
@@ -362,7 +364,8 @@ impl<const D: usize> Model<D> {
         // 4. Contact lists between different bodies.
         work.contact_pairs = 0;
         if self.multibody && self.contact_stiffness > 0.0 {
-            work.contact = NeighborList::build(q, n, &Domain::<D>::open(), self.contact_radius)?;
+            let (contact, cells) = (&mut work.contact, &mut work.cells);
+            contact.rebuild(q, n, &Domain::<D>::open(), self.contact_radius, cells)?;
         }
         // 5. Gradients (gather over each particle's reference neighbours).
         let part = &work.part;
@@ -710,6 +713,7 @@ impl<const D: usize> ElasticSimulation<D> {
             ce: vec![Vector::<D>::zeros(); m],
             grad: vec![Vector::<D>::zeros(); n],
             contact: NeighborList::default(),
+            cells: CellScratch::default(),
             contact_pairs: 0,
             energies: Energies::default(),
             ext: vec![(0.0, 0); n],
@@ -1158,6 +1162,7 @@ impl<const D: usize> ElasticSimulation<D> {
             ce: vec![Vector::<D>::zeros(); self.model.reference.nl.pairs()],
             grad: vec![Vector::<D>::zeros(); q.len()],
             contact: NeighborList::default(),
+            cells: CellScratch::default(),
             contact_pairs: 0,
             energies: Energies::default(),
             ext: vec![(0.0, 0); q.len()],
