@@ -66,6 +66,10 @@ def standing_wave_simulation(
     square lattice under hydrostatic pressure is not a stable equilibrium of the discrete
     Lagrangian (``docs/method.md``); the relaxed set is much quieter (its round-off grows
     an order of magnitude less), though not strictly stable either.
+
+    ``core_radius`` (spacings) and ``core_pressure`` (Pa) switch on the short-range repulsion
+    against particle pairing (:class:`Simulation`; ``docs/method.md``), for the relaxation
+    and the run alike.
     """
     if lattice not in ("square", "relaxed"):
         raise ValueError(f"lattice must be 'square' or 'relaxed', got {lattice!r}")
