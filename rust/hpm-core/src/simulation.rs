@@ -441,6 +441,23 @@ pub struct Simulation<const D: usize> {
     factorizations: u64,
 }
 
+/// Half kick by the forces of `U`: `p + Δt/2 (m g + F_core,i)`, the core repulsion's force
+/// held by the geometry of the configuration (empty when it is off).
+fn half_kick<const D: usize>(
+    gravity: Vector<D>,
+    dt: f64,
+    geom: &Geometry<D>,
+    i: usize,
+    p: &Vector<D>,
+    m: f64,
+) -> Vector<D> {
+    let p = p + gravity * (0.5 * dt * m);
+    match geom.core_force.get(i) {
+        Some(c) => p + c * (0.5 * dt),
+        None => p,
+    }
+}
+
 fn check_finite<const D: usize>(v: &[Vector<D>], what: &str, order: &[usize]) -> Result<()> {
     for (i, x) in v.iter().enumerate() {
         if !x.iter().all(|c| c.is_finite()) {
@@ -1232,10 +1249,7 @@ impl<const D: usize> Simulation<D> {
                 .par_iter_mut()
                 .enumerate()
                 .for_each(|(i, qs)| {
-                    let mut p = self.dynamics.p[i] + gravity * (0.5 * dt * mass[i]);
-                    if let Some(c) = geom.core_force.get(i) {
-                        p += c * (0.5 * dt);
-                    }
+                    let p = half_kick(gravity, dt, geom, i, &self.dynamics.p[i], mass[i]);
                     *qs = self.q[i] + p * (dt / mass[i]);
                 });
         });
@@ -1246,14 +1260,9 @@ impl<const D: usize> Simulation<D> {
         let dt = self.stage_dt;
         let half_skin = 0.5 * self.config.skin * self.model.kernel.radius();
         let gravity = self.config.gravity;
-        // Half kick by the forces of U: gravity, and the core repulsion held by the
-        // geometry of the configuration (empty when it is off).
+        // Half kick by the forces of U at the configuration of `geom`.
         let kick = |geom: &Geometry<D>, i: usize, p: &Vector<D>, m: f64| {
-            let p = p + gravity * (0.5 * dt * m);
-            match geom.core_force.get(i) {
-                Some(c) => p + c * (0.5 * dt),
-                None => p,
-            }
+            half_kick(gravity, dt, geom, i, p, m)
         };
         self.resize_scratch();
         // 1. Free flight: q* = qⁿ + Δt M⁻¹ (pⁿ + Δt/2 F(qⁿ)).
