@@ -86,6 +86,49 @@ def test_resume_is_bitwise_identical_to_an_uninterrupted_run(tmp_path: Path) -> 
     assert s2["energy_error_max"] == s1["energy_error_max"]
 
 
+def test_a_relaxed_run_resumes_from_its_kept_relaxed_set_bit_for_bit(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    straight, split = tmp_path / "straight", tmp_path / "split"
+    base = ["run", "standing-wave", "--dx", "0.1", "--dt", "4e-3", "--quiet"]
+    base += ["--output-every-s", "0.02", "--lattice", "relaxed", "--relax-time", "0.2"]
+    assert cli.main([*base, "--t-end", "0.16", "--out", str(straight)]) == 0
+    assert cli.main([*base, "--t-end", "0.08", "--out", str(split)]) == 0
+    kept = split / "relaxed_start.npz"
+    assert kept.is_file()
+    assert cli.main(["resume", str(split), "--t-end", "0.16", "--quiet"]) == 0
+    assert _rows(split / "timeseries.csv") == _rows(straight / "timeseries.csv")
+    a, b = _state(straight), _state(split)
+    for key in a:
+        assert np.array_equal(a[key], b[key]), key
+    # The resume read the kept set rather than relaxing again: a kept set that differs
+    # makes another simulation, which the checkpoint refuses by its fingerprint.
+    with np.load(kept) as f:
+        key, positions, masses = str(f["key"]), np.array(f["positions"]), np.array(f["masses"])
+    positions[:, 1] *= 1.0 + 1e-9
+    np.savez(kept, key=np.array(key), positions=positions, masses=masses)
+    capsys.readouterr()
+    assert cli.main(["resume", str(split), "--t-end", "0.2", "--quiet"]) == 2
+    assert "fingerprint" in capsys.readouterr().err
+
+
+def test_a_kept_relaxed_set_of_other_parameters_is_relaxed_afresh(tmp_path: Path) -> None:
+    kept = tmp_path / "relaxed.npz"
+    kw = {"spacing": 0.1, "dt": 4e-3, "threads": 1, "lattice": "relaxed", "relax_time": 0.2}
+    fresh = standing_wave_simulation(**kw)
+    np.savez(kept, key=np.array("other"), positions=np.zeros((3, 2)), masses=np.ones(3))
+    made = standing_wave_simulation(**kw, relaxed_start=kept)
+    assert np.array_equal(made.positions, fresh.positions)
+    read = standing_wave_simulation(**kw, relaxed_start=kept)
+    assert np.array_equal(read.positions, fresh.positions)
+    assert np.array_equal(read.masses, fresh.masses)
+    with np.load(kept) as f:
+        assert str(f["key"]) != "other"
+    # another relaxation time is another set
+    other = standing_wave_simulation(**{**kw, "relax_time": 0.1}, relaxed_start=kept)
+    assert not np.array_equal(other.positions, fresh.positions)
+
+
 def test_periodic_checkpoints_and_a_failed_step_keep_the_last_good_state(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -130,6 +130,11 @@ class SceneSpec:
         """A fresh simulation at ``t = 0`` from the full parameter dict."""
         raise NotImplementedError
 
+    def build_in(self, params: dict[str, Any], out: Path) -> Any:
+        """:meth:`build` for a run in folder ``out``, where a scene may keep what is costly to
+        make again (the standing wave's relaxed start), so that a resume need not redo it."""
+        return self.build(params)
+
     def start(self, sim: Any, params: dict[str, Any]) -> Any:
         """Per-run context made from the initial state (e.g. a calibrated probe).
 
@@ -459,7 +464,7 @@ def run(
     setup_start = time.perf_counter()
     try:
         if sim is None:
-            sim = spec.build(params)
+            sim = spec.build_in(params, out)
         ctx = spec.start(sim, params)
         prior_history: dict[str, NDArray[np.float64]] = {}
         snapshots: list[dict[str, Any]] = []

@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import json
 import math
+import os
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -47,6 +50,7 @@ def standing_wave_simulation(
     relax_time: float = 2.0,
     core_radius: float = 0.0,
     core_pressure: float = 0.0,
+    relaxed_start: str | os.PathLike[str] | None = None,
 ) -> _core.Simulation:
     """The paper's standing wave (Suzuki & Koshizuka, §3(1)) as a simulation.
 
@@ -70,6 +74,11 @@ def standing_wave_simulation(
     ``core_radius`` (spacings) and ``core_pressure`` (Pa) switch on the short-range repulsion
     against particle pairing (:class:`Simulation`; ``docs/method.md``), for the relaxation
     and the run alike.
+
+    ``relaxed_start`` names a ``.npz`` file that keeps the relaxed still-water set: if it holds
+    the set for these parameters, the relaxation is skipped and the set is read from it;
+    otherwise the relaxation runs and the file is (re)written. The relaxation is deterministic,
+    so both give the same simulation bit for bit (``hpm-rs resume`` relies on it).
     """
     if lattice not in ("square", "relaxed"):
         raise ValueError(f"lattice must be 'square' or 'relaxed', got {lattice!r}")
@@ -109,33 +118,62 @@ def standing_wave_simulation(
     if lattice == "relaxed":
         if not (math.isfinite(relax_time) and relax_time >= 0.0):
             raise ValueError(f"relax_time must be a non-negative time, got {relax_time}")
-        still = standing_wave_simulation(
-            dim,
-            spacing,
-            dt,
-            0.0,
-            depth,
-            wavelength,
-            "reference",
-            kernel,
-            support,
-            threads,
-            linear_solver,
-            walls,
-            density=density,
-            slab_layers=slab_layers,
-            ordering=ordering,
-            tolerance=tolerance,
-            core_radius=core_radius,
-            core_pressure=core_pressure,
+        key = json.dumps(
+            {
+                "version": _core.__version__,
+                "dim": dim,
+                "spacing": spacing,
+                "dt": dt,
+                "depth": depth,
+                "wavelength": wavelength,
+                "kernel": kernel,
+                "support": support,
+                "linear_solver": linear_solver,
+                "walls": walls,
+                "density": density,
+                "slab_layers": slab_layers,
+                "ordering": ordering,
+                "tolerance": tolerance,
+                "relax_time": relax_time,
+                "core_radius": core_radius,
+                "core_pressure": core_pressure,
+            },
+            sort_keys=True,
         )
-        still.relax(math.ceil(relax_time / dt))
-        still_kinds = np.asarray(still.kinds)
-        settled = np.asarray(still.positions, dtype=np.float64)[still_kinds == 0]
+        cached = _read_relaxed_start(relaxed_start, key)
+        if cached is not None:
+            settled, still_mass = cached
+        else:
+            still = standing_wave_simulation(
+                dim,
+                spacing,
+                dt,
+                0.0,
+                depth,
+                wavelength,
+                "reference",
+                kernel,
+                support,
+                threads,
+                linear_solver,
+                walls,
+                density=density,
+                slab_layers=slab_layers,
+                ordering=ordering,
+                tolerance=tolerance,
+                core_radius=core_radius,
+                core_pressure=core_pressure,
+            )
+            still.relax(math.ceil(relax_time / dt))
+            still_kinds = np.asarray(still.kinds)
+            settled = np.asarray(still.positions, dtype=np.float64)[still_kinds == 0]
+            still_mass = np.asarray(still.masses, dtype=np.float64)[still_kinds == 0]
+            if relaxed_start is not None:
+                _write_relaxed_start(relaxed_start, key, settled, still_mass)
         k = 2.0 * math.pi / wavelength
         stretch = (depth + amplitude * np.cos(k * (settled[:, 0] + 0.5 * wavelength))) / depth
         settled[:, 1] = -depth + (settled[:, 1] + depth) * stretch
-        fluid_mass = np.asarray(still.masses, dtype=np.float64)[still_kinds == 0] * stretch
+        fluid_mass = still_mass * stretch
         wall = kinds == 1
         positions = np.vstack([settled, positions[wall]])
         velocities = np.zeros_like(positions)
@@ -166,6 +204,35 @@ def standing_wave_simulation(
         core_radius=core_radius,
         core_pressure=core_pressure,
     )
+
+
+def _read_relaxed_start(
+    path: str | os.PathLike[str] | None, key: str
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """The relaxed set kept in ``path`` if it was made with parameters ``key``, else None."""
+    if path is None or not Path(path).is_file():
+        return None
+    try:
+        with np.load(Path(path), allow_pickle=False) as f:
+            if str(f["key"]) != key:
+                return None
+            positions = np.array(f["positions"], dtype=np.float64)
+            masses = np.array(f["masses"], dtype=np.float64)
+    except (OSError, KeyError, ValueError):
+        return None  # unreadable or foreign: relax afresh and overwrite it
+    if positions.ndim != 2 or masses.shape != (positions.shape[0],):
+        return None
+    return positions, masses
+
+
+def _write_relaxed_start(
+    path: str | os.PathLike[str], key: str, positions: np.ndarray, masses: np.ndarray
+) -> None:
+    target = Path(path)
+    tmp = target.with_name(f".{target.name}.tmp")
+    with tmp.open("wb") as fh:
+        np.savez(fh, key=np.array(key), positions=positions, masses=masses)
+    os.replace(tmp, target)
 
 
 def particle_simulation(

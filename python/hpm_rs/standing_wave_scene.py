@@ -30,6 +30,9 @@ SNAPSHOT_TIMES = (0.3, 0.6, 0.9, 1.1, 1.7)
 """Times of the particle snapshots (the paper's Fig. 3), s."""
 
 RMS_WINDOWS = (3.4, 5.0)
+
+RELAXED_START = "relaxed_start.npz"
+"""File in the run folder that keeps the relaxed still-water set of ``--lattice relaxed``."""
 """Upper ends of the windows ``[0, t_max]`` of the RMS errors against theory, s."""
 
 DENSITY = 1000.0
@@ -186,7 +189,7 @@ class StandingWave(FluidSceneSpec):
             "core_pressure": args.core_pressure,
         }
 
-    def build(self, params: dict[str, Any]) -> _core.Simulation:
+    def build(self, params: dict[str, Any], relaxed_start: Path | None = None) -> _core.Simulation:
         p = params
         return scenes.standing_wave_simulation(
             dim=p["dim"],
@@ -209,7 +212,16 @@ class StandingWave(FluidSceneSpec):
             relax_time=p.get("relax_time", 2.0),
             core_radius=p.get("core_radius", 0.0),
             core_pressure=p.get("core_pressure", 0.0),
+            relaxed_start=relaxed_start,
         )
+
+    def build_in(self, params: dict[str, Any], out: Path) -> _core.Simulation:
+        # The relaxed still-water set is kept in the run folder: a resume reads it back
+        # instead of relaxing again (bit for bit the same set; the checkpoint's
+        # fingerprint check guards the rest).
+        if params.get("lattice", "square") == "relaxed":
+            return self.build(params, out / RELAXED_START)
+        return self.build(params)
 
     def start(self, sim: Any, params: dict[str, Any]) -> surface.SurfaceProbe:
         info = dict(sim.info())
