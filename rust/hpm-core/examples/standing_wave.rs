@@ -66,6 +66,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         sim.n_fluid(),
         sim.matrix_stats()
     );
+    if let Some((pieces, top)) = sim.factor_flops() {
+        println!("factor flops: pieces {pieces:.3e} top {top:.3e}");
+    }
     let steps = (t_end / dt).round() as u64;
     let e0 = sim.history()[0].e_total;
     let wave_energy = 1000.0 * 9.81 * 0.01 * 2.0 / 4.0;
@@ -96,10 +99,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             );
         }
     }
+    let h = &sim.history()[1..];
+    let newton: u64 = h.iter().map(|d| d.newton_iterations as u64).sum();
+    let solver: u64 = h.iter().map(|d| d.solver_iterations as u64).sum();
     println!(
-        "wall {:.2}s factorizations {} timers {:?}",
+        "wall {:.2}s factorizations {} newton {} solver {} timers {:?}",
         t0.elapsed().as_secs_f64(),
         sim.factorizations(),
+        newton,
+        solver,
         sim.timers()
     );
     Ok(())

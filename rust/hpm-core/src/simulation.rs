@@ -99,6 +99,9 @@ pub struct Config<const D: usize> {
     pub newton_cg_tolerance: f64,
     pub cg_max_iterations: usize,
     /// Lagged Cholesky: refactorise when a step needed more Newton iterations than this…
+    /// The default, 0, refactorises at `q^{n+1}` after every step that iterated: a stale
+    /// factor costs the projection about a dozen extra PCG iterations, more than one
+    /// (tree-parallel) factorisation (measured in `docs/method.md`, "Refactorisation policy").
     pub refactor_newton: u32,
     /// …or more projection PCG iterations than this…
     pub refactor_cg: u32,
@@ -137,7 +140,7 @@ impl<const D: usize> Config<D> {
             projection_tolerance: 1e-12,
             newton_cg_tolerance: 1e-3,
             cg_max_iterations: 5000,
-            refactor_newton: 6,
+            refactor_newton: 0,
             refactor_cg: 12,
             refactor_max_age: 200,
             integrator: Integrator::Rattle,
@@ -1955,6 +1958,14 @@ impl<const D: usize> Simulation<D> {
             _ => (self.model.n_mobile, 0, 0),
         }
     }
+    /// Estimated flops of one numeric factorisation in the tree's pieces and its top.
+    pub fn factor_flops(&self) -> Option<(f64, f64)> {
+        match &self.precond {
+            Precond::Cholesky { chol, .. } => chol.factor_flops(),
+            _ => None,
+        }
+    }
+
     /// Number of numeric factorisations so far.
     pub fn factorizations(&self) -> u64 {
         self.factorizations

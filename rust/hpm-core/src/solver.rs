@@ -15,6 +15,7 @@ use crate::treesolve::TreeSolve;
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::llt::factor::LltRegularization;
 use faer::perm::PermRef;
+use faer::sparse::linalg::cholesky::supernodal::SymbolicSupernodalCholesky;
 use faer::sparse::linalg::cholesky::{
     factorize_symbolic_cholesky, CholeskySymbolicParams, LltRef, SymbolicCholesky,
     SymbolicCholeskyRaw, SymmetricOrdering,
@@ -134,8 +135,11 @@ pub struct Cholesky {
     solve_mem: MemBuffer,
     par: Par,
     factored: bool,
-    /// Tree-parallel solves (supernodal factors whose tree splits into pieces).
+    /// Tree-parallel factorisation and solves (supernodal factors whose tree splits into
+    /// pieces).
     tree: Option<TreeSolve>,
+    /// For the tree-parallel factorisation: where each stored entry of `A` goes in `L`.
+    scatter: Vec<usize>,
 }
 
 impl Cholesky {
@@ -181,6 +185,13 @@ impl Cholesky {
             SymbolicCholeskyRaw::Supernodal(sn) => TreeSolve::new(sn),
             SymbolicCholeskyRaw::Simplicial(_) => None,
         };
+        let scatter = match (&tree, symbolic.raw()) {
+            (Some(_), SymbolicCholeskyRaw::Supernodal(sn)) => {
+                let inv = symbolic.perm().map(|p| p.arrays().1);
+                scatter_map(a, sn, inv)?
+            }
+            _ => Vec::new(),
+        };
         Ok(Self {
             symbolic,
             l_values,
@@ -189,6 +200,7 @@ impl Cholesky {
             par,
             factored: false,
             tree,
+            scatter,
         })
     }
 
@@ -197,8 +209,47 @@ impl Cholesky {
         self.l_values.len()
     }
 
-    /// Numeric factorisation of `a` (same pattern as analysed).
+    /// Estimated flops of the tree-parallel factorisation: (pieces, top).
+    pub fn factor_flops(&self) -> Option<(f64, f64)> {
+        match (&self.tree, self.symbolic.raw()) {
+            (Some(t), SymbolicCholeskyRaw::Supernodal(sn)) => Some(t.factor_flops(sn)),
+            _ => None,
+        }
+    }
+
+    /// The values of the factor `L`, in faer's layout.
+    pub fn factor_values(&self) -> &[f64] {
+        &self.l_values
+    }
+
+    /// Numeric factorisation of `a` (same pattern as analysed): tree-parallel where the
+    /// factor allows it (the same factor for any thread count), otherwise faer's.
     pub fn factor(&mut self, a: &SymmetricMatrix) -> Result<(), String> {
+        self.factored = false;
+        if let (Some(tree), SymbolicCholeskyRaw::Supernodal(sn)) =
+            (self.tree.as_mut(), self.symbolic.raw())
+        {
+            if a.values.len() != self.scatter.len() {
+                return Err("the matrix's pattern is not the analysed one".into());
+            }
+            self.l_values.iter_mut().for_each(|v| *v = 0.0);
+            for (&k, &v) in self.scatter.iter().zip(&a.values) {
+                self.l_values[k] += v;
+            }
+            tree.factor(sn, &mut self.l_values).map_err(|c| {
+                format!(
+                    "Cholesky factorisation failed (non-positive pivot in column {c}): \
+                     matrix not positive definite"
+                )
+            })?;
+            self.factored = true;
+            return Ok(());
+        }
+        self.factor_sequential(a)
+    }
+
+    /// Numeric factorisation of `a` by faer's sequential (or `par`) factorisation.
+    pub fn factor_sequential(&mut self, a: &SymmetricMatrix) -> Result<(), String> {
         self.factored = false;
         self.symbolic
             .factorize_numeric_llt(
@@ -248,6 +299,45 @@ impl Cholesky {
             MemStack::new(&mut self.solve_mem),
         );
     }
+}
+
+/// Where each stored entry `(r, c)` (`r ≥ c`) of `a`'s lower triangle lands in the values of
+/// the supernodal factor, after the symmetric permutation with inverse `inv`.
+fn scatter_map(
+    a: &SymmetricMatrix,
+    sn: &SymbolicSupernodalCholesky<usize>,
+    inv: Option<&[usize]>,
+) -> Result<Vec<usize>, String> {
+    let n = a.n;
+    let begin = sn.supernode_begin();
+    let end = sn.supernode_end();
+    let ptr = sn.col_ptr_for_val();
+    let mut sn_of_col = vec![0usize; n];
+    for s in 0..sn.n_supernodes() {
+        sn_of_col[begin[s]..end[s]].iter_mut().for_each(|v| *v = s);
+    }
+    let new = |i: usize| inv.map_or(i, |p| p[i]);
+    let mut map = Vec::with_capacity(a.nnz());
+    for c in 0..n {
+        for &r in &a.row_idx[a.col_ptr[c]..a.col_ptr[c + 1]] {
+            let (i, j) = (new(r), new(c));
+            let (row, col) = if i >= j { (i, j) } else { (j, i) };
+            let s = sn_of_col[col];
+            let ncols = end[s] - begin[s];
+            let pattern = sn.supernode(s).pattern();
+            let nrows = ncols + pattern.len();
+            let local = if row < end[s] {
+                row - begin[s]
+            } else {
+                ncols
+                    + pattern
+                        .binary_search(&row)
+                        .map_err(|_| "entry outside the symbolic factor's pattern")?
+            };
+            map.push(ptr[s] + (col - begin[s]) * nrows + local);
+        }
+    }
+    Ok(map)
 }
 
 /// Preconditioned conjugate gradients with reusable scratch. The operator and the

@@ -1,6 +1,7 @@
-//! Tree-parallel triangular solves with a supernodal Cholesky factor of faer.
+//! Tree-parallel numeric factorisation and triangular solves with a supernodal Cholesky
+//! factor of faer.
 //!
-//! faer's supernodal solve visits the supernodes one after the other. With a
+//! faer's supernodal factorisation and solve visit the supernodes one after the other. With a
 //! nested-dissection ordering the elimination tree splits into independent subtrees below
 //! the top separators, so the forward and backward solves of those subtrees can run at
 //! the same time. [`TreeSolve`] cuts the supernodal tree into pieces by a fixed rule
@@ -8,8 +9,20 @@
 //! sequential top), runs the pieces under rayon and the top after (forward) or before
 //! (backward) them. Contributions of a piece to the top rows are accumulated in its own
 //! buffer and added in piece order, so the result does not depend on the thread count.
+//!
+//! The numeric factorisation ([`TreeSolve::factor`]) is faer's left-looking supernodal
+//! `LLᵀ` with the same layout of the values: each supernode gathers the updates of the
+//! supernodes below it, then factors its diagonal block and solves its panel. Every
+//! descendant of a piece's supernode lies in the same piece, so the pieces are factored at
+//! the same time and the top after them; each block is computed by the same operations in
+//! the same order whatever the schedule, so the factor does not depend on the thread count.
 
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::linalg::cholesky::llt::factor::{
+    cholesky_in_place, cholesky_in_place_scratch, LltRegularization,
+};
 use faer::linalg::matmul::matmul;
+use faer::linalg::matmul::triangular::{self, BlockStructure};
 use faer::linalg::triangular_solve::{
     solve_lower_triangular_in_place, solve_upper_triangular_in_place,
 };
@@ -30,8 +43,28 @@ struct PieceScratch {
     tmp: Vec<f64>,
 }
 
+/// Per-piece scratch of the factorisation: a row map, the update products, the dense
+/// Cholesky workspace.
+struct FactorScratch {
+    /// Row (in the factor's numbering) → local row of the current supernode's block.
+    local: Vec<usize>,
+    /// The update product of one descendant, column-major.
+    update: Vec<f64>,
+    mem: MemBuffer,
+}
+
+impl FactorScratch {
+    fn new(n: usize, max_update: usize, max_width: usize) -> Self {
+        let req = cholesky_in_place_scratch::<f64>(max_width, Par::Seq, Default::default());
+        Self {
+            local: vec![usize::MAX; n],
+            update: vec![0.0; max_update],
+            mem: MemBuffer::new(req),
+        }
+    }
+}
+
 /// The schedule and scratch of tree-parallel solves for one symbolic factor.
-#[derive(Debug, Default)]
 pub struct TreeSolve {
     pieces: Vec<Piece>,
     /// Supernodes of the top, ascending.
@@ -45,10 +78,25 @@ pub struct TreeSolve {
     top_x: Vec<f64>,
     /// The permuted right-hand side.
     x: Vec<f64>,
+    /// For each supernode `s`, the supernodes below it that update it (ascending):
+    /// `updaters[updaters_ptr[s]..updaters_ptr[s + 1]]`.
+    updaters_ptr: Vec<usize>,
+    updaters: Vec<usize>,
+    /// Factorisation scratch, one per piece and one for the top (last).
+    fscratch: Vec<FactorScratch>,
+    /// Update products of the top, one per column block of its widest supernode.
+    top_update: Vec<Vec<f64>>,
 }
 
 /// The largest share of the factor's entries one piece may hold.
 const PIECE_SHARE: f64 = 1.0 / 8.0;
+
+/// Column block of the top's factorisation: the unit of its parallel work, fixed so that
+/// the factor does not depend on the thread count.
+const NB: usize = 64;
+
+/// Row chunk of the top's panel solves.
+const ROW_CHUNK: usize = 256;
 
 fn block<'a>(
     sym: &SymbolicSupernodalCholesky<usize>,
@@ -239,6 +287,40 @@ impl TreeSolve {
             };
             pieces.len()
         ];
+        // Who updates whom: d updates s when d's pattern holds a column of s.
+        let mut lists: Vec<Vec<usize>> = vec![Vec::new(); ns];
+        let mut max_update = 0usize;
+        for d in 0..ns {
+            let pattern = sym.supernode(d).pattern();
+            let mut last = usize::MAX;
+            for (k, &r) in pattern.iter().enumerate() {
+                let t = sn_of_col[r];
+                if t != last {
+                    lists[t].push(d);
+                    last = t;
+                    let mid = pattern[k..].partition_point(|&x| x < end[t]);
+                    max_update = max_update.max((pattern.len() - k) * mid);
+                }
+            }
+        }
+        let mut updaters_ptr = Vec::with_capacity(ns + 1);
+        let mut updaters = Vec::new();
+        updaters_ptr.push(0);
+        for l in &lists {
+            updaters.extend_from_slice(l);
+            updaters_ptr.push(updaters.len());
+        }
+        let max_width = (0..ns).map(|s| end[s] - begin[s]).max().unwrap_or(0);
+        let fscratch = (0..=pieces.len())
+            .map(|_| FactorScratch::new(n, max_update, max_width))
+            .collect();
+        let top_width = top.iter().map(|&s| end[s] - begin[s]).max().unwrap_or(0);
+        let top_rows = top
+            .iter()
+            .map(|&s| end[s] - begin[s] + sym.supernode(s).pattern().len())
+            .max()
+            .unwrap_or(0);
+        let top_update = vec![vec![0.0; top_rows * NB]; top_width.div_ceil(NB)];
         Some(Self {
             pieces,
             top,
@@ -248,7 +330,85 @@ impl TreeSolve {
             scratch,
             top_tmp: vec![0.0; max_pattern],
             x: vec![0.0; n],
+            updaters_ptr,
+            updaters,
+            fscratch,
+            top_update,
         })
+    }
+
+    /// Estimated floating-point operations of the numeric factorisation in the pieces and
+    /// in the top.
+    pub fn factor_flops(&self, sym: &SymbolicSupernodalCholesky<usize>) -> (f64, f64) {
+        let begin = sym.supernode_begin();
+        let end = sym.supernode_end();
+        let flops = |s: usize| {
+            let w = (end[s] - begin[s]) as f64;
+            let p = sym.supernode(s).pattern().len() as f64;
+            let mut f = w * w * w / 3.0 + w * w * p;
+            for &d in &self.updaters[self.updaters_ptr[s]..self.updaters_ptr[s + 1]] {
+                let dp = sym.supernode(d).pattern();
+                let start = dp.partition_point(|&r| r < begin[s]);
+                let mid = dp[start..].partition_point(|&r| r < end[s]);
+                f += 2.0 * ((dp.len() - start) * mid * (end[d] - begin[d])) as f64;
+            }
+            f
+        };
+        let pieces = self
+            .pieces
+            .iter()
+            .flat_map(|p| p.sn.clone())
+            .map(flops)
+            .sum();
+        let top = self.top.iter().map(|&s| flops(s)).sum();
+        (pieces, top)
+    }
+
+    /// Numeric factorisation: `values` holds the entries of the (permuted) matrix scattered
+    /// into the factor's layout (zero elsewhere) and is overwritten by `L`. Fails with the
+    /// column (in the factor's numbering) of a non-positive pivot.
+    pub fn factor(
+        &mut self,
+        sym: &SymbolicSupernodalCholesky<usize>,
+        values: &mut [f64],
+    ) -> Result<(), usize> {
+        let ptr = sym.col_ptr_for_val();
+        let (ups_ptr, ups) = (&self.updaters_ptr, &self.updaters);
+        let updaters = |s: usize| &ups[ups_ptr[s]..ups_ptr[s + 1]];
+        let np = self.pieces.len();
+        let (piece_scratch, top_scratch) = self.fscratch.split_at_mut(np);
+        let mut results = vec![Ok(()); np];
+        run_split(
+            &self.pieces,
+            piece_scratch,
+            &mut results,
+            values,
+            0,
+            &|p: &Piece| ptr[p.sn.start]..ptr[p.sn.end],
+            &|piece, scr, result, vals| {
+                let base = ptr[piece.sn.start];
+                for s in piece.sn.clone() {
+                    if let Err(c) = factor_supernode(sym, s, updaters(s), vals, base, scr) {
+                        *result = Err(c);
+                        return;
+                    }
+                }
+            },
+        );
+        for r in results {
+            r?;
+        }
+        for &s in &self.top {
+            factor_top_supernode(
+                sym,
+                s,
+                updaters(s),
+                values,
+                &mut top_scratch[0],
+                &mut self.top_update,
+            )?;
+        }
+        Ok(())
     }
 
     /// Number of independent pieces.
@@ -346,6 +506,264 @@ impl TreeSolve {
                 backward_block(sym, values, s, &mut xl[cols(sym, s, c0)], &scr.tmp);
             }
         });
+    }
+}
+
+/// Left-looking step of supernode `s` on `vals`, which holds the factor's values from
+/// offset `base` on (`s`'s block and those of all its updaters): gathers the updates, then
+/// factors the diagonal block and solves the panel below it.
+fn factor_supernode(
+    sym: &SymbolicSupernodalCholesky<usize>,
+    s: usize,
+    updaters: &[usize],
+    vals: &mut [f64],
+    base: usize,
+    scr: &mut FactorScratch,
+) -> Result<(), usize> {
+    let ptr = sym.col_ptr_for_val();
+    let s_begin = sym.supernode_begin()[s];
+    let s_end = sym.supernode_end()[s];
+    let s_ncols = s_end - s_begin;
+    let s_pattern = sym.supernode(s).pattern();
+    let s_nrows = s_ncols + s_pattern.len();
+    for (k, &r) in s_pattern.iter().enumerate() {
+        scr.local[r] = s_ncols + k;
+    }
+    let (head, tail) = vals.split_at_mut(ptr[s] - base);
+    let ls = &mut tail[..ptr[s + 1] - ptr[s]];
+    for &d in updaters {
+        let d_begin = sym.supernode_begin()[d];
+        let d_ncols = sym.supernode_end()[d] - d_begin;
+        let d_pattern = sym.supernode(d).pattern();
+        let d_vals = &head[ptr[d] - base..ptr[d + 1] - base];
+        let ld = MatRef::from_column_major_slice(d_vals, d_vals.len() / d_ncols, d_ncols);
+        let start = d_pattern.partition_point(|&r| r < s_begin);
+        let rows = &d_pattern[start..];
+        let mid = rows.partition_point(|&r| r < s_end);
+        let (_, below) = ld.split_at_row(d_ncols + start);
+        let (middle, _) = below.split_at_row(mid);
+        let nr = rows.len();
+        let upd = &mut scr.update[..nr * mid];
+        matmul(
+            MatMut::from_column_major_slice_mut(upd, nr, mid),
+            Accum::Replace,
+            below,
+            middle.transpose(),
+            1.0,
+            Par::Seq,
+        );
+        for (jj, &cj) in rows[..mid].iter().enumerate() {
+            let col = cj - s_begin;
+            let target = &mut ls[col * s_nrows..(col + 1) * s_nrows];
+            let source = &upd[jj * nr..(jj + 1) * nr];
+            for (ii, &ri) in rows.iter().enumerate().skip(jj) {
+                let row = if ii < mid {
+                    ri - s_begin
+                } else {
+                    scr.local[ri]
+                };
+                target[row] -= source[ii];
+            }
+        }
+    }
+    let mut l = MatMut::from_column_major_slice_mut(ls, s_nrows, s_ncols);
+    let (mut l_top, l_bot) = l.as_mut().split_at_row_mut(s_ncols);
+    let factored = cholesky_in_place(
+        l_top.as_mut(),
+        LltRegularization::default(),
+        Par::Seq,
+        MemStack::new(&mut scr.mem),
+        Default::default(),
+    );
+    for &r in s_pattern {
+        scr.local[r] = usize::MAX;
+    }
+    if let Err(faer::linalg::cholesky::llt::factor::LltError::NonPositivePivot { index }) = factored
+    {
+        return Err(s_begin + index);
+    }
+    solve_lower_triangular_in_place(l_top.as_ref(), l_bot.transpose_mut(), Par::Seq);
+    Ok(())
+}
+
+/// [`factor_supernode`] for a (wide) supernode of the top, parallel inside: the updates are
+/// gathered by column blocks of `NB` (each block takes its updates in the same order), and
+/// the diagonal block and panel are factored by a blocked right-looking Cholesky whose
+/// panel solves and trailing updates run by fixed row chunks and column blocks.
+fn factor_top_supernode(
+    sym: &SymbolicSupernodalCholesky<usize>,
+    s: usize,
+    updaters: &[usize],
+    vals: &mut [f64],
+    scr: &mut FactorScratch,
+    bufs: &mut [Vec<f64>],
+) -> Result<(), usize> {
+    use rayon::prelude::*;
+    let ptr = sym.col_ptr_for_val();
+    let s_begin = sym.supernode_begin()[s];
+    let s_end = sym.supernode_end()[s];
+    let w = s_end - s_begin;
+    let s_pattern = sym.supernode(s).pattern();
+    let m = w + s_pattern.len();
+    for (k, &r) in s_pattern.iter().enumerate() {
+        scr.local[r] = w + k;
+    }
+    let (head, tail) = vals.split_at_mut(ptr[s]);
+    let head: &[f64] = head;
+    let ls = &mut tail[..ptr[s + 1] - ptr[s]];
+    let local = &scr.local;
+    ls.par_chunks_mut(NB * m)
+        .zip(bufs.par_iter_mut())
+        .enumerate()
+        .for_each(|(b, (block, buf))| {
+            let c0 = s_begin + b * NB;
+            let c1 = (c0 + NB).min(s_end);
+            for &d in updaters {
+                let d_begin = sym.supernode_begin()[d];
+                let d_ncols = sym.supernode_end()[d] - d_begin;
+                let d_pattern = sym.supernode(d).pattern();
+                let d_vals = &head[ptr[d]..ptr[d + 1]];
+                let ld = MatRef::from_column_major_slice(d_vals, d_vals.len() / d_ncols, d_ncols);
+                let start = d_pattern.partition_point(|&r| r < c0);
+                let rows = &d_pattern[start..];
+                let mid = rows.partition_point(|&r| r < c1);
+                if mid == 0 {
+                    continue;
+                }
+                let (_, below) = ld.split_at_row(d_ncols + start);
+                let (middle, _) = below.split_at_row(mid);
+                let nr = rows.len();
+                let upd = &mut buf[..nr * mid];
+                matmul(
+                    MatMut::from_column_major_slice_mut(upd, nr, mid),
+                    Accum::Replace,
+                    below,
+                    middle.transpose(),
+                    1.0,
+                    Par::Seq,
+                );
+                for (jj, &cj) in rows[..mid].iter().enumerate() {
+                    let col = cj - c0;
+                    let target = &mut block[col * m..(col + 1) * m];
+                    let source = &upd[jj * nr..(jj + 1) * nr];
+                    for (ii, &ri) in rows.iter().enumerate().skip(jj) {
+                        let row = if ri < s_end { ri - s_begin } else { local[ri] };
+                        target[row] -= source[ii];
+                    }
+                }
+            }
+        });
+    for &r in s_pattern {
+        scr.local[r] = usize::MAX;
+    }
+    // Blocked right-looking Cholesky of the m × w panel.
+    for k in (0..w).step_by(NB) {
+        let kb = NB.min(w - k);
+        let (left, right) = ls.split_at_mut((k + kb) * m);
+        let mut panel = MatMut::from_column_major_slice_mut(&mut left[k * m..], m, kb);
+        let (_, rest) = panel.as_mut().split_at_row_mut(k);
+        let (mut diag, below) = rest.split_at_row_mut(kb);
+        if let Err(faer::linalg::cholesky::llt::factor::LltError::NonPositivePivot { index }) =
+            cholesky_in_place(
+                diag.as_mut(),
+                LltRegularization::default(),
+                Par::Seq,
+                MemStack::new(&mut scr.mem),
+                Default::default(),
+            )
+        {
+            return Err(s_begin + k + index);
+        }
+        let diag = diag.as_ref();
+        let mut chunks = Vec::new();
+        let mut below = below;
+        while below.nrows() > ROW_CHUNK {
+            let (a, b) = below.split_at_row_mut(ROW_CHUNK);
+            chunks.push(a);
+            below = b;
+        }
+        chunks.push(below);
+        chunks.into_par_iter().for_each(|c| {
+            solve_lower_triangular_in_place(diag, c.transpose_mut(), Par::Seq);
+        });
+        let panel = MatRef::from_column_major_slice(&left[k * m..], m, kb);
+        right
+            .par_chunks_mut(NB * m)
+            .enumerate()
+            .for_each(|(b, block)| {
+                let j0 = k + kb + b * NB;
+                let nb = block.len() / m;
+                let dst = MatMut::from_column_major_slice_mut(block, m, nb);
+                let (_, dst) = dst.split_at_row_mut(j0);
+                let (dst_top, dst_bot) = dst.split_at_row_mut(nb);
+                let (_, src) = panel.split_at_row(j0);
+                let (src_top, src_bot) = src.split_at_row(nb);
+                triangular::matmul(
+                    dst_top,
+                    BlockStructure::TriangularLower,
+                    Accum::Add,
+                    src_top,
+                    BlockStructure::Rectangular,
+                    src_top.transpose(),
+                    BlockStructure::Rectangular,
+                    -1.0,
+                    Par::Seq,
+                );
+                matmul(
+                    dst_bot,
+                    Accum::Add,
+                    src_bot,
+                    src_top.transpose(),
+                    -1.0,
+                    Par::Seq,
+                );
+            });
+    }
+    Ok(())
+}
+
+/// Runs `f` on every piece with its own scratch, its own result and its own range
+/// `range(piece)` of `data` (which starts at index `offset`), splitting the list in halves
+/// under `rayon::join`.
+#[allow(clippy::too_many_arguments)]
+fn run_split<S, R, T, K, F>(
+    pieces: &[Piece],
+    scratch: &mut [S],
+    results: &mut [R],
+    data: &mut [T],
+    offset: usize,
+    range: &K,
+    f: &F,
+) where
+    S: Send,
+    R: Send,
+    T: Send,
+    K: Fn(&Piece) -> std::ops::Range<usize> + Sync,
+    F: Fn(&Piece, &mut S, &mut R, &mut [T]) + Sync,
+{
+    match pieces.len() {
+        0 => {}
+        1 => {
+            let r = range(&pieces[0]);
+            f(
+                &pieces[0],
+                &mut scratch[0],
+                &mut results[0],
+                &mut data[r.start - offset..r.end - offset],
+            );
+        }
+        len => {
+            let mid = len / 2;
+            let split = range(&pieces[mid]).start - offset;
+            let (da, db) = data.split_at_mut(split);
+            let (sa, sb) = scratch.split_at_mut(mid);
+            let (ra, rb) = results.split_at_mut(mid);
+            let (pa, pb) = pieces.split_at(mid);
+            rayon::join(
+                || run_split(pa, sa, ra, da, offset, range, f),
+                || run_split(pb, sb, rb, db, offset + split, range, f),
+            );
+        }
     }
 }
 
@@ -455,6 +873,45 @@ mod tests {
             },
             pts,
         )
+    }
+
+    #[test]
+    fn tree_factor_matches_faer_and_does_not_depend_on_the_thread_count() {
+        let (a, pts) = wide_grid(60);
+        let order = nested_dissection(a.n, &a.col_ptr, &a.row_idx, &pts, DEFAULT_LEAF);
+        let mut chol = Cholesky::analyse(&a, Par::Seq, Some(&order)).unwrap();
+        assert!(chol.solve_pieces() >= 4, "{} pieces", chol.solve_pieces());
+        chol.factor_sequential(&a).unwrap();
+        let reference = chol.factor_values().to_vec();
+        let mut factors = Vec::new();
+        for threads in [1, 2, 3] {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| chol.factor(&a)).unwrap();
+            factors.push(chol.factor_values().to_vec());
+        }
+        assert!(
+            factors[0] == factors[1] && factors[1] == factors[2],
+            "thread-count dependence"
+        );
+        let scale = reference.iter().map(|v| v.abs()).fold(0.0, f64::max);
+        let diff = factors[0]
+            .iter()
+            .zip(&reference)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f64::max);
+        assert!(
+            diff <= 1e-13 * scale,
+            "factor off by {diff} (scale {scale})"
+        );
+        // An indefinite matrix is refused, with the failing column named.
+        let mut bad = a.clone();
+        let k = bad.diag[a.n / 2];
+        bad.values[k] = -1.0;
+        let err = chol.factor(&bad).unwrap_err();
+        assert!(err.contains("not positive definite"), "{err}");
     }
 
     #[test]
