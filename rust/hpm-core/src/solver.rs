@@ -138,8 +138,8 @@ pub struct Cholesky {
     /// Tree-parallel factorisation and solves (supernodal factors whose tree splits into
     /// pieces).
     tree: Option<TreeSolve>,
-    /// For the tree-parallel factorisation: where each stored entry of `A` goes in `L`.
-    scatter: Vec<usize>,
+    /// Stored entries of the analysed pattern.
+    nnz: usize,
 }
 
 impl Cholesky {
@@ -185,13 +185,12 @@ impl Cholesky {
             SymbolicCholeskyRaw::Supernodal(sn) => TreeSolve::new(sn),
             SymbolicCholeskyRaw::Simplicial(_) => None,
         };
-        let scatter = match (&tree, symbolic.raw()) {
-            (Some(_), SymbolicCholeskyRaw::Supernodal(sn)) => {
-                let inv = symbolic.perm().map(|p| p.arrays().1);
-                scatter_map(a, sn, inv)?
-            }
-            _ => Vec::new(),
-        };
+        let mut tree = tree;
+        if let (Some(t), SymbolicCholeskyRaw::Supernodal(sn)) = (tree.as_mut(), symbolic.raw()) {
+            let inv = symbolic.perm().map(|p| p.arrays().1);
+            t.set_assembly(sn, &scatter_map(a, sn, inv)?);
+        }
+        let nnz = a.nnz();
         Ok(Self {
             symbolic,
             l_values,
@@ -200,7 +199,7 @@ impl Cholesky {
             par,
             factored: false,
             tree,
-            scatter,
+            nnz,
         })
     }
 
@@ -229,19 +228,16 @@ impl Cholesky {
         if let (Some(tree), SymbolicCholeskyRaw::Supernodal(sn)) =
             (self.tree.as_mut(), self.symbolic.raw())
         {
-            if a.values.len() != self.scatter.len() {
+            if a.values.len() != self.nnz {
                 return Err("the matrix's pattern is not the analysed one".into());
             }
-            self.l_values.iter_mut().for_each(|v| *v = 0.0);
-            for (&k, &v) in self.scatter.iter().zip(&a.values) {
-                self.l_values[k] += v;
-            }
-            tree.factor(sn, &mut self.l_values).map_err(|c| {
-                format!(
-                    "Cholesky factorisation failed (non-positive pivot in column {c}): \
+            tree.factor(sn, &a.values, &mut self.l_values)
+                .map_err(|c| {
+                    format!(
+                        "Cholesky factorisation failed (non-positive pivot in column {c}): \
                      matrix not positive definite"
-                )
-            })?;
+                    )
+                })?;
             self.factored = true;
             return Ok(());
         }

@@ -86,6 +86,12 @@ pub struct TreeSolve {
     fscratch: Vec<FactorScratch>,
     /// Update products of the top, one per column block of its widest supernode.
     top_update: Vec<Vec<f64>>,
+    /// Assembly of each supernode's block: pairs (entry of `A`, position in `L`) of
+    /// supernode `s` at `assembly[assembly_ptr[s]..assembly_ptr[s + 1]]`.
+    assembly_ptr: Vec<usize>,
+    assembly: Vec<(usize, usize)>,
+    /// Per-piece outcome of the factorisation.
+    results: Vec<Result<(), usize>>,
 }
 
 /// The largest share of the factor's entries one piece may hold.
@@ -314,6 +320,7 @@ impl TreeSolve {
         let fscratch = (0..=pieces.len())
             .map(|_| FactorScratch::new(n, max_update, max_width))
             .collect();
+        let pieces_len = pieces.len();
         let top_width = top.iter().map(|&s| end[s] - begin[s]).max().unwrap_or(0);
         let top_rows = top
             .iter()
@@ -334,6 +341,9 @@ impl TreeSolve {
             updaters,
             fscratch,
             top_update,
+            assembly_ptr: vec![0; ns + 1],
+            assembly: Vec::new(),
+            results: vec![Ok(()); pieces_len],
         })
     }
 
@@ -364,30 +374,64 @@ impl TreeSolve {
         (pieces, top)
     }
 
-    /// Numeric factorisation: `values` holds the entries of the (permuted) matrix scattered
-    /// into the factor's layout (zero elsewhere) and is overwritten by `L`. Fails with the
-    /// column (in the factor's numbering) of a non-positive pivot.
+    /// Sets where the matrix's entries go: `target[k]` is the position in the factor's
+    /// values of the `k`-th stored entry of `A` (after the permutation).
+    pub fn set_assembly(&mut self, sym: &SymbolicSupernodalCholesky<usize>, target: &[usize]) {
+        let ptr = sym.col_ptr_for_val();
+        let ns = sym.n_supernodes();
+        let sn_of = |t: usize| ptr.partition_point(|&p| p <= t) - 1;
+        let mut count = vec![0usize; ns + 1];
+        for &t in target {
+            count[sn_of(t) + 1] += 1;
+        }
+        for s in 0..ns {
+            count[s + 1] += count[s];
+        }
+        self.assembly_ptr.clone_from(&count);
+        self.assembly.clear();
+        self.assembly.resize(target.len(), (0, 0));
+        for (k, &t) in target.iter().enumerate() {
+            let s = sn_of(t);
+            self.assembly[count[s]] = (k, t);
+            count[s] += 1;
+        }
+    }
+
+    /// Numeric factorisation of the matrix with stored entries `a` (the pattern given to
+    /// [`TreeSolve::set_assembly`]) into `values`. Fails with the column (in the factor's
+    /// numbering) of a non-positive pivot.
     pub fn factor(
         &mut self,
         sym: &SymbolicSupernodalCholesky<usize>,
+        a: &[f64],
         values: &mut [f64],
     ) -> Result<(), usize> {
         let ptr = sym.col_ptr_for_val();
         let (ups_ptr, ups) = (&self.updaters_ptr, &self.updaters);
         let updaters = |s: usize| &ups[ups_ptr[s]..ups_ptr[s + 1]];
+        let (asm_ptr, asm) = (&self.assembly_ptr, &self.assembly);
+        let assemble = |s: usize, vals: &mut [f64], base: usize| {
+            vals[ptr[s] - base..ptr[s + 1] - base]
+                .iter_mut()
+                .for_each(|v| *v = 0.0);
+            for &(k, t) in &asm[asm_ptr[s]..asm_ptr[s + 1]] {
+                vals[t - base] += a[k];
+            }
+        };
         let np = self.pieces.len();
         let (piece_scratch, top_scratch) = self.fscratch.split_at_mut(np);
-        let mut results = vec![Ok(()); np];
+        self.results.iter_mut().for_each(|r| *r = Ok(()));
         run_split(
             &self.pieces,
             piece_scratch,
-            &mut results,
+            &mut self.results,
             values,
             0,
             &|p: &Piece| ptr[p.sn.start]..ptr[p.sn.end],
             &|piece, scr, result, vals| {
                 let base = ptr[piece.sn.start];
                 for s in piece.sn.clone() {
+                    assemble(s, vals, base);
                     if let Err(c) = factor_supernode(sym, s, updaters(s), vals, base, scr) {
                         *result = Err(c);
                         return;
@@ -395,10 +439,11 @@ impl TreeSolve {
                 }
             },
         );
-        for r in results {
-            r?;
+        for r in &self.results {
+            (*r)?;
         }
         for &s in &self.top {
+            assemble(s, values, 0);
             factor_top_supernode(
                 sym,
                 s,
