@@ -89,6 +89,38 @@ def test_run_standing_wave_from_a_relaxed_particle_set(tmp_path: Path) -> None:
     assert float(rows[0]["eta_centre"]) == pytest.approx(-0.1)
 
 
+def test_the_accurate_preset_sets_support_lattice_and_core_and_flags_override_it(
+    tmp_path: Path,
+) -> None:
+    base = ["run", "standing-wave", "--dx", "0.1", "--dt", "4e-3", "--t-end", "0.008"]
+    base += ["--relax-time", "0.04", "--quiet"]
+    out = tmp_path / "accurate"
+    assert cli.main([*base, "--preset", "accurate", "--out", str(out)]) == 0
+    p = json.loads((out / "summary.json").read_text())["parameters"]
+    assert (p["preset"], p["support"], p["lattice"], p["core_radius"]) == (
+        "accurate",
+        4.0,
+        "relaxed",
+        0.5,
+    )
+    # ρ (dx/2)² / (100 dt²): ω·dt ≈ 0.5 for the core's pair oscillation
+    assert p["core_pressure"] == pytest.approx(1000.0 * 0.05**2 / (100.0 * 4e-3**2))
+    out = tmp_path / "override"
+    args = [*base, "--preset", "accurate", "--support", "3", "--lattice", "square"]
+    assert cli.main([*args, "--core-pressure", "0", "--out", str(out)]) == 0
+    p = json.loads((out / "summary.json").read_text())["parameters"]
+    assert (p["support"], p["lattice"], p["core_pressure"]) == (3.0, "square", 0.0)
+    out = tmp_path / "paper"
+    assert cli.main([*base, "--out", str(out)]) == 0
+    p = json.loads((out / "summary.json").read_text())["parameters"]
+    assert (p["preset"], p["support"], p["lattice"], p["core_pressure"]) == (
+        "paper",
+        2.5,
+        "square",
+        0.0,
+    )
+
+
 def test_invalid_input_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     # 2 m is not a whole number of 0.03 m spacings
     code = cli.main(

@@ -31,6 +31,28 @@ SNAPSHOT_TIMES = (0.3, 0.6, 0.9, 1.1, 1.7)
 
 RMS_WINDOWS = (3.4, 5.0)
 
+PRESETS = ("paper", "accurate")
+"""Named set-ups of the standing wave (``--preset``)."""
+
+
+def preset_parameters(name: str, dx: float, dt: float) -> dict[str, Any]:
+    """Support, lattice and core repulsion of preset ``name`` at spacing ``dx`` and step
+    ``dt``. ``accurate``: support 4 dx, a relaxed start, and a core of radius 0.5 dx whose
+    pressure ``ρ (dx/2)² / (100 dt²)`` puts its pair frequency at ``ω·dt ≈ 0.5``
+    (``ω² = 24 P/(ρ r_c²)``; 250 Pa at dx 0.01 and 1000 Pa at dx 0.02, dt 1e-3)."""
+    if name == "paper":
+        return {"support": 2.5, "lattice": "square", "core_radius": 0.0, "core_pressure": 0.0}
+    if name == "accurate":
+        pressure = DENSITY * (0.5 * dx) ** 2 / (100.0 * dt * dt)
+        return {
+            "support": 4.0,
+            "lattice": "relaxed",
+            "core_radius": 0.5,
+            "core_pressure": pressure,
+        }
+    raise ValueError(f"preset must be one of {', '.join(PRESETS)}, got {name!r}")
+
+
 RELAXED_START = "relaxed_start.npz"
 """File in the run folder that keeps the relaxed still-water set of ``--lattice relaxed``."""
 """Upper ends of the windows ``[0, t_max]`` of the RMS errors against theory, s."""
@@ -172,21 +194,45 @@ class StandingWave(FluidSceneSpec):
             default=0.0,
             help="pressure scale of the short-range repulsion, Pa (0: off)",
         )
+        parser.add_argument(
+            "--preset",
+            choices=tuple(PRESETS),
+            default="paper",
+            help="paper: the paper's set-up (square lattice, support 2.5); accurate: support "
+            "4, relaxed start, core repulsion of radius 0.5 dx and pressure ρ(dx/2)²/(100 dt²), "
+            "which meets the accuracy targets at dx 0.01 (README). Flags given explicitly "
+            "override the preset (paper)",
+        )
+        # None marks a flag left to the preset.
+        parser.set_defaults(support=None, lattice=None, core_radius=None, core_pressure=None)
 
     def parameters(self, args: argparse.Namespace) -> dict[str, Any]:
+        preset = preset_parameters(
+            getattr(args, "preset", "paper"),
+            args.dx,
+            self.default_dt if getattr(args, "dt", None) is None else args.dt,
+        )
+
+        def pick(name: str) -> Any:
+            value = getattr(args, name, None)
+            return preset[name] if value is None else value
+
+        fluid = fluid_parameters(args)
+        fluid["support"] = pick("support")
         return {
             "dim": args.dim,
             "dx": args.dx,
             "amplitude": args.amplitude,
             "depth": args.depth,
             "wavelength": args.wavelength,
-            **fluid_parameters(args),
+            **fluid,
             "walls": args.walls,
             "slab_layers": args.slab_layers,
-            "lattice": args.lattice,
+            "preset": getattr(args, "preset", "paper"),
+            "lattice": pick("lattice"),
             "relax_time": args.relax_time,
-            "core_radius": args.core_radius,
-            "core_pressure": args.core_pressure,
+            "core_radius": pick("core_radius"),
+            "core_pressure": pick("core_pressure"),
         }
 
     def build(self, params: dict[str, Any], relaxed_start: Path | None = None) -> _core.Simulation:
