@@ -554,6 +554,61 @@ impl TreeSolve {
     }
 }
 
+/// Subtracts from columns `c0..c1` of supernode `s` (`block`: those columns of its
+/// `m`-row block, column-major) the updates of its `updaters`, whose values `head` holds
+/// from offset `base` on; `local` maps the rows of `s`'s pattern to its local rows.
+#[allow(clippy::too_many_arguments)]
+fn gather_updates(
+    sym: &SymbolicSupernodalCholesky<usize>,
+    s: usize,
+    updaters: &[usize],
+    head: &[f64],
+    base: usize,
+    cols: std::ops::Range<usize>,
+    block: &mut [f64],
+    local: &[usize],
+    buf: &mut [f64],
+) {
+    let ptr = sym.col_ptr_for_val();
+    let s_begin = sym.supernode_begin()[s];
+    let s_end = sym.supernode_end()[s];
+    let m = s_end - s_begin + sym.supernode(s).pattern().len();
+    for &d in updaters {
+        let d_begin = sym.supernode_begin()[d];
+        let d_ncols = sym.supernode_end()[d] - d_begin;
+        let d_pattern = sym.supernode(d).pattern();
+        let d_vals = &head[ptr[d] - base..ptr[d + 1] - base];
+        let ld = MatRef::from_column_major_slice(d_vals, d_vals.len() / d_ncols, d_ncols);
+        let start = d_pattern.partition_point(|&r| r < cols.start);
+        let rows = &d_pattern[start..];
+        let mid = rows.partition_point(|&r| r < cols.end);
+        if mid == 0 {
+            continue;
+        }
+        let (_, below) = ld.split_at_row(d_ncols + start);
+        let (middle, _) = below.split_at_row(mid);
+        let nr = rows.len();
+        let upd = &mut buf[..nr * mid];
+        matmul(
+            MatMut::from_column_major_slice_mut(upd, nr, mid),
+            Accum::Replace,
+            below,
+            middle.transpose(),
+            1.0,
+            Par::Seq,
+        );
+        for (jj, &cj) in rows[..mid].iter().enumerate() {
+            let col = cj - cols.start;
+            let target = &mut block[col * m..(col + 1) * m];
+            let source = &upd[jj * nr..(jj + 1) * nr];
+            for (ii, &ri) in rows.iter().enumerate().skip(jj) {
+                let row = if ri < s_end { ri - s_begin } else { local[ri] };
+                target[row] -= source[ii];
+            }
+        }
+    }
+}
+
 /// Left-looking step of supernode `s` on `vals`, which holds the factor's values from
 /// offset `base` on (`s`'s block and those of all its updaters): gathers the updates, then
 /// factors the diagonal block and solves the panel below it.
@@ -576,41 +631,17 @@ fn factor_supernode(
     }
     let (head, tail) = vals.split_at_mut(ptr[s] - base);
     let ls = &mut tail[..ptr[s + 1] - ptr[s]];
-    for &d in updaters {
-        let d_begin = sym.supernode_begin()[d];
-        let d_ncols = sym.supernode_end()[d] - d_begin;
-        let d_pattern = sym.supernode(d).pattern();
-        let d_vals = &head[ptr[d] - base..ptr[d + 1] - base];
-        let ld = MatRef::from_column_major_slice(d_vals, d_vals.len() / d_ncols, d_ncols);
-        let start = d_pattern.partition_point(|&r| r < s_begin);
-        let rows = &d_pattern[start..];
-        let mid = rows.partition_point(|&r| r < s_end);
-        let (_, below) = ld.split_at_row(d_ncols + start);
-        let (middle, _) = below.split_at_row(mid);
-        let nr = rows.len();
-        let upd = &mut scr.update[..nr * mid];
-        matmul(
-            MatMut::from_column_major_slice_mut(upd, nr, mid),
-            Accum::Replace,
-            below,
-            middle.transpose(),
-            1.0,
-            Par::Seq,
-        );
-        for (jj, &cj) in rows[..mid].iter().enumerate() {
-            let col = cj - s_begin;
-            let target = &mut ls[col * s_nrows..(col + 1) * s_nrows];
-            let source = &upd[jj * nr..(jj + 1) * nr];
-            for (ii, &ri) in rows.iter().enumerate().skip(jj) {
-                let row = if ii < mid {
-                    ri - s_begin
-                } else {
-                    scr.local[ri]
-                };
-                target[row] -= source[ii];
-            }
-        }
-    }
+    gather_updates(
+        sym,
+        s,
+        updaters,
+        head,
+        base,
+        s_begin..s_end,
+        ls,
+        &scr.local,
+        &mut scr.update,
+    );
     let mut l = MatMut::from_column_major_slice_mut(ls, s_nrows, s_ncols);
     let (mut l_top, l_bot) = l.as_mut().split_at_row_mut(s_ncols);
     let factored = cholesky_in_place(
@@ -663,40 +694,7 @@ fn factor_top_supernode(
         .for_each(|(b, (block, buf))| {
             let c0 = s_begin + b * NB;
             let c1 = (c0 + NB).min(s_end);
-            for &d in updaters {
-                let d_begin = sym.supernode_begin()[d];
-                let d_ncols = sym.supernode_end()[d] - d_begin;
-                let d_pattern = sym.supernode(d).pattern();
-                let d_vals = &head[ptr[d]..ptr[d + 1]];
-                let ld = MatRef::from_column_major_slice(d_vals, d_vals.len() / d_ncols, d_ncols);
-                let start = d_pattern.partition_point(|&r| r < c0);
-                let rows = &d_pattern[start..];
-                let mid = rows.partition_point(|&r| r < c1);
-                if mid == 0 {
-                    continue;
-                }
-                let (_, below) = ld.split_at_row(d_ncols + start);
-                let (middle, _) = below.split_at_row(mid);
-                let nr = rows.len();
-                let upd = &mut buf[..nr * mid];
-                matmul(
-                    MatMut::from_column_major_slice_mut(upd, nr, mid),
-                    Accum::Replace,
-                    below,
-                    middle.transpose(),
-                    1.0,
-                    Par::Seq,
-                );
-                for (jj, &cj) in rows[..mid].iter().enumerate() {
-                    let col = cj - c0;
-                    let target = &mut block[col * m..(col + 1) * m];
-                    let source = &upd[jj * nr..(jj + 1) * nr];
-                    for (ii, &ri) in rows.iter().enumerate().skip(jj) {
-                        let row = if ri < s_end { ri - s_begin } else { local[ri] };
-                        target[row] -= source[ii];
-                    }
-                }
-            }
+            gather_updates(sym, s, updaters, head, 0, c0..c1, block, local, buf);
         });
     for &r in s_pattern {
         scr.local[r] = usize::MAX;
