@@ -295,7 +295,8 @@ impl TreeSolve {
         ];
         // Who updates whom: d updates s when d's pattern holds a column of s.
         let mut lists: Vec<Vec<usize>> = vec![Vec::new(); ns];
-        let mut max_update = 0usize;
+        // The largest update product each supernode receives (sizes the pieces' buffers).
+        let mut update_of = vec![0usize; ns];
         for d in 0..ns {
             let pattern = sym.supernode(d).pattern();
             let mut last = usize::MAX;
@@ -305,7 +306,7 @@ impl TreeSolve {
                     lists[t].push(d);
                     last = t;
                     let mid = pattern[k..].partition_point(|&x| x < end[t]);
-                    max_update = max_update.max((pattern.len() - k) * mid);
+                    update_of[t] = update_of[t].max((pattern.len() - k) * mid);
                 }
             }
         }
@@ -316,12 +317,18 @@ impl TreeSolve {
             updaters.extend_from_slice(l);
             updaters_ptr.push(updaters.len());
         }
-        let max_width = (0..ns).map(|s| end[s] - begin[s]).max().unwrap_or(0);
-        let fscratch = (0..=pieces.len())
-            .map(|_| FactorScratch::new(n, max_update, max_width))
+        // Each piece's scratch fits its own supernodes; the top's gathers into `top_update`.
+        let mut fscratch: Vec<FactorScratch> = pieces
+            .iter()
+            .map(|p| {
+                let update = p.sn.clone().map(|s| update_of[s]).max().unwrap_or(0);
+                let width = p.sn.clone().map(|s| end[s] - begin[s]).max().unwrap_or(0);
+                FactorScratch::new(n, update, width)
+            })
             .collect();
-        let pieces_len = pieces.len();
         let top_width = top.iter().map(|&s| end[s] - begin[s]).max().unwrap_or(0);
+        fscratch.push(FactorScratch::new(n, 0, top_width.min(NB)));
+        let pieces_len = pieces.len();
         let top_rows = top
             .iter()
             .map(|&s| end[s] - begin[s] + sym.supernode(s).pattern().len())
