@@ -116,8 +116,10 @@ class Simulation:
     def info(self) -> dict[str, object]:
         """Parameters and counters: dim, spacing, support, support_radius, kernel, dt,
         tolerance, free_surface, linear_solver, ordering, integrator, core_radius,
-        core_pressure, skin, threads, gravity, n_particles, n_fluid, neighbor_rebuilds,
-        factorizations, matrix_rows, matrix_nnz, factor_nnz, box_lo, box_hi, periodic, and slab_thickness (3D slabs)."""
+        core_pressure, skin, symbolic_reuse, single_precision_solves, threads, gravity,
+        n_particles, n_fluid, neighbor_rebuilds, factorizations, symbolic_analyses,
+        matrix_rows, matrix_nnz, factor_nnz, box_lo, box_hi, periodic, and slab_thickness
+        (3D slabs)."""
 
 def standing_wave(
     dim: int = 2,

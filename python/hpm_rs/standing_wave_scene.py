@@ -200,8 +200,8 @@ class StandingWave(FluidSceneSpec):
             default="paper",
             help="paper: the paper's set-up (square lattice, support 2.5); accurate: support "
             "4, relaxed start, core repulsion of radius 0.5 dx and pressure ρ(dx/2)²/(100 dt²), "
-            "which meets the accuracy targets at dx 0.01 (README). Flags given explicitly "
-            "override the preset (paper)",
+            "which comes closest to the accuracy targets at dx 0.01 (README). Flags given "
+            "explicitly override the preset (paper)",
         )
         # None marks a flag left to the preset.
         parser.set_defaults(support=None, lattice=None, core_radius=None, core_pressure=None)

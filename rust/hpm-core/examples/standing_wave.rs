@@ -37,6 +37,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     if let Ok(v) = std::env::var("HPM_REFACTOR_NEWTON") {
         cfg.refactor_newton = v.parse()?;
     }
+    if let Ok(v) = std::env::var("HPM_SINGLE_SOLVES") {
+        cfg.single_precision_solves = v == "1";
+    }
+    if let Ok(v) = std::env::var("HPM_SYMBOLIC_REUSE") {
+        cfg.symbolic_reuse = v.parse()?;
+    }
     if let Ok(v) = std::env::var("HPM_REFACTOR_CG") {
         cfg.refactor_cg = v.parse()?;
     }
@@ -103,9 +109,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let newton: u64 = h.iter().map(|d| d.newton_iterations as u64).sum();
     let solver: u64 = h.iter().map(|d| d.solver_iterations as u64).sum();
     println!(
-        "wall {:.2}s factorizations {} newton {} solver {} timers {:?}",
+        "wall {:.2}s factorizations {} analyses {} newton {} solver {} timers {:?}",
         t0.elapsed().as_secs_f64(),
         sim.factorizations(),
+        sim.symbolic_analyses(),
         newton,
         solver,
         sim.timers()

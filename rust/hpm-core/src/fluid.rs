@@ -373,26 +373,39 @@ pub fn newton_pattern<const D: usize>(
     geom: &Geometry<D>,
     n_mobile: usize,
 ) -> SymmetricMatrix {
+    // Each row is marked when first reached through a common neighbour, so only the
+    // distinct rows of a column (about a tenth of the neighbour-of-neighbour visits) are
+    // kept and sorted.
     let cols: Vec<Vec<usize>> = (0..n_mobile)
         .into_par_iter()
-        .map(|i| {
-            let mut rows = Vec::with_capacity(64);
-            for si in nl.range(i) {
-                let k = nl.index[si] as usize;
-                if k >= n_mobile || (k != i && geom.w[si] == 0.0) {
-                    continue;
-                }
-                for sk in nl.range(k) {
-                    let j = nl.index[sk] as usize;
-                    if j >= i && j < n_mobile && (j == k || geom.w[sk] > 0.0) {
-                        rows.push(j);
+        .map_init(
+            || vec![usize::MAX; n_mobile],
+            |mark, i| {
+                let mut rows = Vec::with_capacity(64);
+                for si in nl.range(i) {
+                    let k = nl.index[si] as usize;
+                    if k >= n_mobile || (k != i && geom.w[si] == 0.0) {
+                        continue;
+                    }
+                    // The lists are sorted by index: start at the first j ≥ i.
+                    let range = nl.range(k);
+                    let first = range.start
+                        + nl.index[range.clone()].partition_point(|&j| (j as usize) < i);
+                    for sk in first..range.end {
+                        let j = nl.index[sk] as usize;
+                        if j >= n_mobile {
+                            break;
+                        }
+                        if mark[j] != i && (j == k || geom.w[sk] > 0.0) {
+                            mark[j] = i;
+                            rows.push(j);
+                        }
                     }
                 }
-            }
-            rows.sort_unstable();
-            rows.dedup();
-            rows
-        })
+                rows.sort_unstable();
+                rows
+            },
+        )
         .collect();
     let mut m = SymmetricMatrix {
         n: n_mobile,

@@ -107,6 +107,15 @@ pub struct Config<const D: usize> {
     pub refactor_cg: u32,
     /// …or the factor is this many steps old.
     pub refactor_max_age: u64,
+    /// Neighbour-list rebuilds across which the Cholesky factor's sparsity pattern and
+    /// symbolic analysis are kept (0: analyse again after every rebuild). Pairs that entered
+    /// the support since the analysis are left out of the factor, which only the Newton
+    /// matrix and the preconditioner see; the solves use the exact operator.
+    pub symbolic_reuse: u64,
+    /// Run the Cholesky solves (Newton directions, projection preconditioner) in single
+    /// precision on a rounded copy of the factor. The factorisation, the residuals and the
+    /// projection's operator stay in double precision.
+    pub single_precision_solves: bool,
     /// Worker threads (0: all cores).
     pub threads: usize,
     pub integrator: Integrator,
@@ -143,6 +152,8 @@ impl<const D: usize> Config<D> {
             refactor_newton: 0,
             refactor_cg: 12,
             refactor_max_age: 200,
+            symbolic_reuse: 1,
+            single_precision_solves: true,
             integrator: Integrator::Rattle,
             anderson: 4,
             exact_newton_after: 10,
@@ -323,8 +334,8 @@ enum Precond {
         chol: Box<Cholesky>,
         matrix: SymmetricMatrix,
         age: u64,
-        /// Neighbour-list generation the pattern was built from.
-        epoch: u64,
+        /// Neighbour-list rebuild count when the pattern was analysed.
+        analysed_at: u64,
     },
     /// `diag(A(q))`, recomputed for every solve.
     Jacobi { inv_diag: Vec<f64> },
@@ -335,8 +346,6 @@ enum Precond {
 /// The configurations the Cholesky preconditioner was analysed and factorised at.
 #[derive(Clone, Default)]
 struct FactorRecord<const D: usize> {
-    /// Mobile positions the neighbour lists of the pattern were built from.
-    list_positions: Vec<Vector<D>>,
     /// Mobile positions of the geometry the sparsity pattern was taken from.
     pattern_positions: Vec<Vector<D>>,
     /// Mobile positions of the geometry of the last numeric factorisation.
@@ -348,8 +357,6 @@ struct FactorRecord<const D: usize> {
 /// How to rebuild the Cholesky preconditioner of a checkpoint exactly.
 #[derive(Clone, Debug, PartialEq)]
 pub struct FactorCheckpoint<const D: usize> {
-    /// Mobile positions its neighbour lists were built from.
-    pub list_positions: Vec<Vector<D>>,
     /// Mobile positions its sparsity pattern (and symbolic analysis) came from.
     pub pattern_positions: Vec<Vector<D>>,
     /// Mobile positions of its numeric factorisation.
@@ -358,8 +365,8 @@ pub struct FactorCheckpoint<const D: usize> {
     pub factor_active: Vec<bool>,
     /// Steps since it was factorised.
     pub age: u64,
-    /// Whether it was built from the current neighbour lists.
-    pub current_lists: bool,
+    /// Neighbour-list rebuilds since its pattern was analysed.
+    pub rebuilds_since_analysis: u64,
 }
 
 /// Everything that determines the rest of a run: restoring it into a simulation built from
@@ -385,6 +392,7 @@ pub struct Checkpoint<const D: usize> {
     pub list_positions: Vec<Vector<D>>,
     pub rebuilds: u64,
     pub factorizations: u64,
+    pub symbolic_analyses: u64,
     pub refactor_due: bool,
     pub factor: Option<FactorCheckpoint<D>>,
 }
@@ -442,6 +450,7 @@ pub struct Simulation<const D: usize> {
     timers: PhaseTimers,
     rebuilds: u64,
     factorizations: u64,
+    symbolic_analyses: u64,
 }
 
 /// Half kick by the forces of `U`: `p + Δt/2 (m g + F_core,i)`, the core repulsion's force
@@ -719,6 +728,7 @@ impl<const D: usize> Simulation<D> {
             timers: PhaseTimers::default(),
             rebuilds: 0,
             factorizations: 0,
+            symbolic_analyses: 0,
         };
         sim.stage_dt = sim.config.dt;
         let pool = sim.pool.clone();
@@ -875,13 +885,22 @@ impl<const D: usize> Simulation<D> {
                 if !self.refactor_due {
                     return Ok(());
                 }
-                // While the neighbour lists are unchanged, keep the symbolic analysis and the
+                // For `symbolic_reuse` list rebuilds, keep the symbolic analysis and the
                 // pattern of the last one: pairs that entered the support since then are left
                 // out of the preconditioner (their f' is near zero at the edge of the
                 // support); the solves themselves always use the exact matrix-free operator.
-                let epoch = self.rebuilds;
-                let reuse =
-                    matches!(&self.precond, Precond::Cholesky { epoch: e, .. } if *e == epoch);
+                // (The pattern and the assembled values depend on the positions only, not on
+                // which valid neighbour lists produced them.)
+                let rebuilds = self.rebuilds;
+                let max_age = self.config.symbolic_reuse;
+                let (reuse, kept_at) = match &self.precond {
+                    Precond::Cholesky { analysed_at, .. }
+                        if rebuilds.wrapping_sub(*analysed_at) <= max_age =>
+                    {
+                        (true, *analysed_at)
+                    }
+                    _ => (false, rebuilds),
+                };
                 let old = std::mem::replace(&mut self.precond, Precond::Empty);
                 let (mut chol, mut matrix) = match old {
                     Precond::Cholesky { chol, matrix, .. } if reuse => (chol, matrix),
@@ -893,23 +912,23 @@ impl<const D: usize> Simulation<D> {
                     (chol, matrix) = self.analyse_newton_pattern(use_new)?;
                     result = self.factor_newton_matrix(use_new, &mut chol, &mut matrix);
                     result?;
-                    self.finish_factor(chol, matrix, epoch);
+                    self.finish_factor(chol, matrix, rebuilds);
                     return Ok(());
                 }
                 result?;
-                self.finish_factor(chol, matrix, epoch);
+                self.finish_factor(chol, matrix, kept_at);
                 Ok(())
             }
         }
     }
 
-    fn finish_factor(&mut self, chol: Box<Cholesky>, matrix: SymmetricMatrix, epoch: u64) {
+    fn finish_factor(&mut self, chol: Box<Cholesky>, matrix: SymmetricMatrix, analysed_at: u64) {
         self.factorizations += 1;
         self.precond = Precond::Cholesky {
             chol,
             matrix,
             age: 0,
-            epoch,
+            analysed_at,
         };
         self.refactor_due = false;
     }
@@ -922,7 +941,6 @@ impl<const D: usize> Simulation<D> {
         let geom = if use_new { &self.geom_new } else { &self.geom };
         let rec = &mut self.factor_record;
         rec.pattern_positions.clone_from(&geom.source);
-        rec.list_positions.clone_from(&self.q_at_build);
         let t0 = Instant::now();
         let matrix = newton_pattern(&self.nl, geom, self.model.n_mobile);
         let order = match self.config.ordering {
@@ -937,13 +955,16 @@ impl<const D: usize> Simulation<D> {
                 ordering::DEFAULT_LEAF,
             )),
         };
-        let chol = Cholesky::analyse(&matrix, Par::Seq, order.as_deref()).map_err(|reason| {
-            HpmError::LinearSolver {
-                step: self.step + 1,
-                reason,
-            }
-        })?;
+        let mut chol =
+            Cholesky::analyse(&matrix, Par::Seq, order.as_deref()).map_err(|reason| {
+                HpmError::LinearSolver {
+                    step: self.step + 1,
+                    reason,
+                }
+            })?;
+        chol.set_single_precision_solves(self.config.single_precision_solves);
         self.timers.symbolic_analysis += t0.elapsed().as_secs_f64();
+        self.symbolic_analyses += 1;
         Ok((Box::new(chol), matrix))
     }
 
@@ -1774,13 +1795,14 @@ impl<const D: usize> Simulation<D> {
     pub fn checkpoint(&self) -> Checkpoint<D> {
         let nm = self.model.n_mobile;
         let factor = match &self.precond {
-            Precond::Cholesky { age, epoch, .. } => Some(FactorCheckpoint {
-                list_positions: self.factor_record.list_positions.clone(),
+            Precond::Cholesky {
+                age, analysed_at, ..
+            } => Some(FactorCheckpoint {
                 pattern_positions: self.factor_record.pattern_positions.clone(),
                 factor_positions: self.factor_record.factor_positions.clone(),
                 factor_active: self.factor_record.factor_active.clone(),
                 age: *age,
-                current_lists: *epoch == self.rebuilds,
+                rebuilds_since_analysis: self.rebuilds.wrapping_sub(*analysed_at),
             }),
             _ => None,
         };
@@ -1801,6 +1823,7 @@ impl<const D: usize> Simulation<D> {
             list_positions: self.q_at_build.clone(),
             rebuilds: self.rebuilds,
             factorizations: self.factorizations,
+            symbolic_analyses: self.symbolic_analyses,
             refactor_due: self.refactor_due,
             factor,
         }
@@ -1833,8 +1856,7 @@ impl<const D: usize> Simulation<D> {
             && c.active.len() == nm
             && c.time.is_finite();
         if let Some(f) = &c.factor {
-            ok &= vec_ok(&f.list_positions)
-                && vec_ok(&f.pattern_positions)
+            ok &= vec_ok(&f.pattern_positions)
                 && vec_ok(&f.factor_positions)
                 && f.factor_active.len() == nm;
         }
@@ -1855,23 +1877,25 @@ impl<const D: usize> Simulation<D> {
         let mut geom = std::mem::take(&mut self.geom);
         let mut rebuilt_factor = None;
         if let (Some(f), LinearSolverKind::Cholesky) = (&c.factor, self.config.linear_solver) {
-            // The preconditioner: lists, pattern and values as they were built.
-            self.q[..nm].copy_from_slice(&f.list_positions);
-            self.rebuild_neighbors()?;
+            // The preconditioner: pattern and values as they were built. Both depend on the
+            // positions only (lists are sorted by index, pairs outside the support add exact
+            // zeros), so fresh lists at those positions reproduce them bit for bit.
             self.q[..nm].copy_from_slice(&f.pattern_positions);
+            self.rebuild_neighbors()?;
             self.model
                 .geometry(&self.q, &self.nl, &self.slot_owner, &mut geom);
             self.geom = geom;
             let (mut chol, mut matrix) = self.analyse_newton_pattern(false)?;
             geom = std::mem::take(&mut self.geom);
             self.q[..nm].copy_from_slice(&f.factor_positions);
+            self.rebuild_neighbors()?;
             self.model
                 .geometry(&self.q, &self.nl, &self.slot_owner, &mut geom);
             self.geom = geom;
             self.dynamics.active.copy_from_slice(&f.factor_active);
             self.factor_newton_matrix(false, &mut chol, &mut matrix)?;
             geom = std::mem::take(&mut self.geom);
-            rebuilt_factor = Some((chol, matrix, f.age, f.current_lists));
+            rebuilt_factor = Some((chol, matrix, f.age, f.rebuilds_since_analysis));
         }
         // The current lists and geometry.
         self.q[..nm].copy_from_slice(&c.list_positions);
@@ -1881,16 +1905,12 @@ impl<const D: usize> Simulation<D> {
             .geometry(&self.q, &self.nl, &self.slot_owner, &mut geom);
         self.geom = geom;
         self.rebuilds = c.rebuilds;
-        if let Some((chol, matrix, age, current)) = rebuilt_factor {
+        if let Some((chol, matrix, age, since)) = rebuilt_factor {
             self.precond = Precond::Cholesky {
                 chol,
                 matrix,
                 age,
-                epoch: if current {
-                    c.rebuilds
-                } else {
-                    c.rebuilds.wrapping_add(1)
-                },
+                analysed_at: c.rebuilds.wrapping_sub(since),
             };
         } else if self.config.linear_solver == LinearSolverKind::Cg {
             self.precond = Precond::Jacobi {
@@ -1911,6 +1931,7 @@ impl<const D: usize> Simulation<D> {
         self.time = c.time;
         self.stage_dt = self.config.dt;
         self.factorizations = c.factorizations;
+        self.symbolic_analyses = c.symbolic_analyses;
         self.refactor_due = c.refactor_due;
         self.history.clear();
         Ok(())
@@ -1969,6 +1990,11 @@ impl<const D: usize> Simulation<D> {
     /// Number of numeric factorisations so far.
     pub fn factorizations(&self) -> u64 {
         self.factorizations
+    }
+
+    /// Number of symbolic analyses (sparsity pattern, ordering, symbolic factor) so far.
+    pub fn symbolic_analyses(&self) -> u64 {
+        self.symbolic_analyses
     }
 
     /// Internal index → user index.

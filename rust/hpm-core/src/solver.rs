@@ -131,6 +131,12 @@ impl FactorOrdering {
 pub struct Cholesky {
     symbolic: SymbolicCholesky<usize>,
     l_values: Vec<f64>,
+    /// `l_values` rounded to single precision, for the single-precision solves.
+    l_single: Vec<f32>,
+    /// Whether the tree-parallel solves run in single precision on `l_single`.
+    single: bool,
+    /// Whether the current factor survived the rounding (no overflow, no underflow to 0).
+    single_ok: bool,
     factor_mem: MemBuffer,
     solve_mem: MemBuffer,
     par: Par,
@@ -188,12 +194,16 @@ impl Cholesky {
         let mut tree = tree;
         if let (Some(t), SymbolicCholeskyRaw::Supernodal(sn)) = (tree.as_mut(), symbolic.raw()) {
             let inv = symbolic.perm().map(|p| p.arrays().1);
-            t.set_assembly(sn, &scatter_map(a, sn, inv)?);
+            let (ptr, assembly) = scatter_map(a, sn, inv)?;
+            t.set_assembly(ptr, assembly);
         }
         let nnz = a.nnz();
         Ok(Self {
             symbolic,
             l_values,
+            l_single: Vec::new(),
+            single: false,
+            single_ok: false,
             factor_mem,
             solve_mem,
             par,
@@ -238,10 +248,50 @@ impl Cholesky {
                      matrix not positive definite"
                     )
                 })?;
+            if self.single {
+                self.round_to_single();
+            }
             self.factored = true;
             return Ok(());
         }
         self.factor_sequential(a)
+    }
+
+    /// Solves in single precision on a rounded copy of the factor (tree-parallel solves
+    /// only; faer's solves stay in double precision). Half the memory traffic of the
+    /// bandwidth-bound triangular sweeps, for a preconditioner perturbed at the 1e-7 level.
+    /// Takes effect at the next factorisation.
+    pub fn set_single_precision_solves(&mut self, single: bool) {
+        self.single = single && self.tree.is_some();
+        if !self.single {
+            self.l_single = Vec::new();
+        } else if self.factored {
+            self.round_to_single();
+        }
+    }
+
+    /// Rounds the factor; a factor whose entries leave the single-precision range (an
+    /// overflow, or a nonzero entry rounded to zero) is solved in double precision.
+    fn round_to_single(&mut self) {
+        self.l_single.resize(self.l_values.len(), 0.0);
+        self.single_ok = self
+            .l_single
+            .par_chunks_mut(1 << 16)
+            .zip(self.l_values.par_chunks(1 << 16))
+            .map(|(s, d)| {
+                let mut ok = true;
+                for (s, &d) in s.iter_mut().zip(d) {
+                    *s = d as f32;
+                    ok &= s.is_finite() && (*s != 0.0 || d == 0.0);
+                }
+                ok
+            })
+            .reduce(|| true, |a, b| a && b);
+    }
+
+    /// Whether the solves of the current factor run in single precision.
+    pub fn solves_in_single_precision(&self) -> bool {
+        self.single && self.single_ok
     }
 
     /// Numeric factorisation of `a` by faer's sequential (or `par`) factorisation.
@@ -277,7 +327,11 @@ impl Cholesky {
             (self.tree.as_mut(), self.symbolic.raw())
         {
             let perm = self.symbolic.perm().map(|p| p.arrays());
-            tree.solve_in_place(sn, &self.l_values, perm, rhs);
+            if self.single && self.single_ok {
+                tree.solve_in_place(sn, &self.l_single, perm, rhs);
+            } else {
+                tree.solve_in_place(sn, &self.l_values, perm, rhs);
+            }
             return;
         }
         self.solve_in_place_sequential(rhs);
@@ -297,43 +351,93 @@ impl Cholesky {
     }
 }
 
+/// Pairs `(entry of A, position in L)`, grouped by supernode.
+type Assembly = Vec<(usize, usize)>;
+
 /// Where each stored entry `(r, c)` (`r ≥ c`) of `a`'s lower triangle lands in the values of
-/// the supernodal factor, after the symmetric permutation with inverse `inv`.
+/// the supernodal factor, after the symmetric permutation with inverse `inv`: pairs
+/// `(entry, place)` grouped by supernode (supernode `s` owns `ptr[s]..ptr[s + 1]`), entries
+/// ascending within each.
+///
+/// The entries are bucketed by the supernode of their (permuted) column; each supernode then
+/// marks the rows of its pattern once, so an entry's place is a lookup, not a search.
 fn scatter_map(
     a: &SymmetricMatrix,
     sn: &SymbolicSupernodalCholesky<usize>,
     inv: Option<&[usize]>,
-) -> Result<Vec<usize>, String> {
+) -> Result<(Vec<usize>, Assembly), String> {
     let n = a.n;
+    let nnz = a.nnz();
     let begin = sn.supernode_begin();
     let end = sn.supernode_end();
     let ptr = sn.col_ptr_for_val();
+    let ns = sn.n_supernodes();
     let mut sn_of_col = vec![0usize; n];
-    for s in 0..sn.n_supernodes() {
+    for s in 0..ns {
         sn_of_col[begin[s]..end[s]].iter_mut().for_each(|v| *v = s);
     }
     let new = |i: usize| inv.map_or(i, |p| p[i]);
-    let mut map = Vec::with_capacity(a.nnz());
+    // Permuted (row, col) of every entry, and a counting sort of the entries by supernode.
+    let mut entries = Vec::with_capacity(nnz);
+    let mut start = vec![0usize; ns + 1];
     for c in 0..n {
         for &r in &a.row_idx[a.col_ptr[c]..a.col_ptr[c + 1]] {
             let (i, j) = (new(r), new(c));
             let (row, col) = if i >= j { (i, j) } else { (j, i) };
-            let s = sn_of_col[col];
-            let ncols = end[s] - begin[s];
-            let pattern = sn.supernode(s).pattern();
-            let nrows = ncols + pattern.len();
-            let local = if row < end[s] {
-                row - begin[s]
-            } else {
-                ncols
-                    + pattern
-                        .binary_search(&row)
-                        .map_err(|_| "entry outside the symbolic factor's pattern")?
-            };
-            map.push(ptr[s] + (col - begin[s]) * nrows + local);
+            entries.push((row, col));
+            start[sn_of_col[col] + 1] += 1;
         }
     }
-    Ok(map)
+    for s in 0..ns {
+        start[s + 1] += start[s];
+    }
+    let mut fill = start.clone();
+    let mut bucket = vec![0usize; nnz];
+    for (e, &(_, col)) in entries.iter().enumerate() {
+        let s = sn_of_col[col];
+        bucket[fill[s]] = e;
+        fill[s] += 1;
+    }
+    // Each supernode's places, in bucket order (supernodes in parallel).
+    let mut place = vec![(0usize, 0usize); nnz];
+    let mut chunks: Vec<(usize, &mut [(usize, usize)])> = Vec::with_capacity(ns);
+    let mut rest: &mut [(usize, usize)] = &mut place;
+    for s in 0..ns {
+        let (head, tail) = rest.split_at_mut(start[s + 1] - start[s]);
+        chunks.push((s, head));
+        rest = tail;
+    }
+    // Few, large jobs: each allocates two row-indexed arrays.
+    let min_len = ns.div_ceil(16).max(1);
+    chunks
+        .par_iter_mut()
+        .with_min_len(min_len)
+        .try_for_each_init(
+            || (vec![0usize; n], vec![usize::MAX; n]),
+            |(pos, owner), (s, out)| {
+                let s = *s;
+                let ncols = end[s] - begin[s];
+                let pattern = sn.supernode(s).pattern();
+                let nrows = ncols + pattern.len();
+                for (l, &row) in pattern.iter().enumerate() {
+                    pos[row] = ncols + l;
+                    owner[row] = s;
+                }
+                for (slot, &e) in out.iter_mut().zip(&bucket[start[s]..start[s + 1]]) {
+                    let (row, col) = entries[e];
+                    let local = if row < end[s] {
+                        row - begin[s]
+                    } else if owner[row] == s {
+                        pos[row]
+                    } else {
+                        return Err("entry outside the symbolic factor's pattern".to_string());
+                    };
+                    *slot = (e, ptr[s] + (col - begin[s]) * nrows + local);
+                }
+                Ok(())
+            },
+        )?;
+    Ok((start, place))
 }
 
 /// Preconditioned conjugate gradients with reusable scratch. The operator and the

@@ -36,11 +36,79 @@ struct Piece {
     cols: std::ops::Range<usize>,
 }
 
+/// The precisions the solves run in: `f64`, or `f32` on a rounded copy of the factor
+/// (half the memory traffic of these bandwidth-bound sweeps).
+pub trait SolveScalar:
+    faer::traits::ComplexField
+    + Copy
+    + Default
+    + Send
+    + Sync
+    + std::ops::SubAssign
+    + std::ops::AddAssign
+    + std::ops::Sub<Output = Self>
+{
+    const ONE: Self;
+    const MINUS_ONE: Self;
+    fn from_f64(v: f64) -> Self;
+    fn to_f64(self) -> f64;
+}
+
+impl SolveScalar for f64 {
+    const ONE: Self = 1.0;
+    const MINUS_ONE: Self = -1.0;
+    fn from_f64(v: f64) -> Self {
+        v
+    }
+    fn to_f64(self) -> f64 {
+        self
+    }
+}
+
+impl SolveScalar for f32 {
+    const ONE: Self = 1.0;
+    const MINUS_ONE: Self = -1.0;
+    fn from_f64(v: f64) -> Self {
+        v as f32
+    }
+    fn to_f64(self) -> f64 {
+        self as f64
+    }
+}
+
 /// Per-piece scratch: the contributions to the top rows, and the pattern products.
 #[derive(Clone, Debug, Default)]
-struct PieceScratch {
-    top: Vec<f64>,
-    tmp: Vec<f64>,
+struct PieceScratch<T> {
+    top: Vec<T>,
+    tmp: Vec<T>,
+}
+
+/// Scratch of the solves in one precision.
+#[derive(Clone, Debug, Default)]
+pub struct SolveScratch<T> {
+    pieces: Vec<PieceScratch<T>>,
+    top_tmp: Vec<T>,
+    top_x: Vec<T>,
+    /// The permuted right-hand side.
+    x: Vec<T>,
+}
+
+impl<T: SolveScalar> SolveScratch<T> {
+    fn sized_like<U>(other: &SolveScratch<U>) -> Self {
+        Self {
+            pieces: other
+                .pieces
+                .iter()
+                .map(|p| PieceScratch {
+                    top: vec![T::default(); p.top.len()],
+                    tmp: vec![T::default(); p.tmp.len()],
+                })
+                .collect(),
+            top_tmp: vec![T::default(); other.top_tmp.len()],
+            top_x: vec![T::default(); other.top_x.len()],
+            x: vec![T::default(); other.x.len()],
+        }
+    }
 }
 
 /// Per-piece scratch of the factorisation: a row map, the update products, the dense
@@ -73,11 +141,9 @@ pub struct TreeSolve {
     top_index: Vec<u32>,
     /// The top rows, ascending.
     top_cols: Vec<usize>,
-    scratch: Vec<PieceScratch>,
-    top_tmp: Vec<f64>,
-    top_x: Vec<f64>,
-    /// The permuted right-hand side.
-    x: Vec<f64>,
+    /// Scratch of the double- and (made on first use) single-precision solves.
+    s64: SolveScratch<f64>,
+    s32: Option<SolveScratch<f32>>,
     /// For each supernode `s`, the supernodes below it that update it (ascending):
     /// `updaters[updaters_ptr[s]..updaters_ptr[s + 1]]`.
     updaters_ptr: Vec<usize>,
@@ -104,11 +170,11 @@ const NB: usize = 64;
 /// Row chunk of the top's panel solves.
 const ROW_CHUNK: usize = 256;
 
-fn block<'a>(
+fn block<'a, T: SolveScalar>(
     sym: &SymbolicSupernodalCholesky<usize>,
-    values: &'a [f64],
+    values: &'a [T],
     s: usize,
-) -> MatRef<'a, f64> {
+) -> MatRef<'a, T> {
     let begin = sym.supernode_begin()[s];
     let end = sym.supernode_end()[s];
     let ncols = end - begin;
@@ -119,12 +185,12 @@ fn block<'a>(
 
 /// Forward step of supernode `s`: `x_s ← L_ss⁻¹ x_s`, then `tmp ← L_below x_s` (to be
 /// subtracted from the rows of the returned pattern).
-fn forward_block<'a>(
+fn forward_block<'a, T: SolveScalar>(
     sym: &'a SymbolicSupernodalCholesky<usize>,
-    values: &[f64],
+    values: &[T],
     s: usize,
-    xs: &mut [f64],
-    tmp: &mut [f64],
+    xs: &mut [T],
+    tmp: &mut [T],
 ) -> &'a [usize] {
     let l = block(sym, values, s);
     let size = l.ncols();
@@ -137,7 +203,7 @@ fn forward_block<'a>(
         Accum::Replace,
         l_bot,
         xt.as_ref(),
-        1.0,
+        T::ONE,
         Par::Seq,
     );
     pattern
@@ -145,12 +211,12 @@ fn forward_block<'a>(
 
 /// Backward step of supernode `s`, with `tmp` holding `x` at its pattern rows:
 /// `x_s ← L_ssᵀ⁻¹ (x_s − L_belowᵀ tmp)`.
-fn backward_block(
+fn backward_block<T: SolveScalar>(
     sym: &SymbolicSupernodalCholesky<usize>,
-    values: &[f64],
+    values: &[T],
     s: usize,
-    xs: &mut [f64],
-    tmp: &[f64],
+    xs: &mut [T],
+    tmp: &[T],
 ) {
     let l = block(sym, values, s);
     let size = l.ncols();
@@ -162,7 +228,7 @@ fn backward_block(
         Accum::Add,
         l_bot.transpose(),
         MatRef::from_column_major_slice(&tmp[..np], np, 1),
-        -1.0,
+        T::MINUS_ONE,
         Par::Seq,
     );
     solve_upper_triangular_in_place(l_top.transpose(), xt.as_mut(), Par::Seq);
@@ -339,11 +405,14 @@ impl TreeSolve {
             pieces,
             top,
             top_index,
-            top_x: vec![0.0; top_cols.len()],
+            s64: SolveScratch {
+                pieces: scratch,
+                top_tmp: vec![0.0; max_pattern],
+                top_x: vec![0.0; top_cols.len()],
+                x: vec![0.0; n],
+            },
+            s32: None,
             top_cols,
-            scratch,
-            top_tmp: vec![0.0; max_pattern],
-            x: vec![0.0; n],
             updaters_ptr,
             updaters,
             fscratch,
@@ -381,27 +450,13 @@ impl TreeSolve {
         (pieces, top)
     }
 
-    /// Sets where the matrix's entries go: `target[k]` is the position in the factor's
-    /// values of the `k`-th stored entry of `A` (after the permutation).
-    pub fn set_assembly(&mut self, sym: &SymbolicSupernodalCholesky<usize>, target: &[usize]) {
-        let ptr = sym.col_ptr_for_val();
-        let ns = sym.n_supernodes();
-        let sn_of = |t: usize| ptr.partition_point(|&p| p <= t) - 1;
-        let mut count = vec![0usize; ns + 1];
-        for &t in target {
-            count[sn_of(t) + 1] += 1;
-        }
-        for s in 0..ns {
-            count[s + 1] += count[s];
-        }
-        self.assembly_ptr.clone_from(&count);
-        self.assembly.clear();
-        self.assembly.resize(target.len(), (0, 0));
-        for (k, &t) in target.iter().enumerate() {
-            let s = sn_of(t);
-            self.assembly[count[s]] = (k, t);
-            count[s] += 1;
-        }
+    /// Sets where the matrix's entries go: `assembly[ptr[s]..ptr[s + 1]]` holds the pairs
+    /// `(k, t)` of supernode `s`, `t` the position in the factor's values of the `k`-th
+    /// stored entry of `A` (after the permutation).
+    pub fn set_assembly(&mut self, ptr: Vec<usize>, assembly: Vec<(usize, usize)>) {
+        debug_assert_eq!(ptr.last().copied(), Some(assembly.len()));
+        self.assembly_ptr = ptr;
+        self.assembly = assembly;
     }
 
     /// Numeric factorisation of the matrix with stored entries `a` (the pattern given to
@@ -468,96 +523,138 @@ impl TreeSolve {
         self.pieces.len()
     }
 
-    /// Solves `A x = b` in place, `A = P⁻¹ L Lᵀ P⁻ᵀ` with `perm` = (forward, inverse).
-    pub fn solve_in_place(
+    /// Solves `A x = b` in place, `A = P⁻¹ L Lᵀ P⁻ᵀ` with `perm` = (forward, inverse), in
+    /// the precision of `values` (`f64`, or an `f32` copy of the factor's values).
+    pub fn solve_in_place<T: SolveScalar>(
         &mut self,
         sym: &SymbolicSupernodalCholesky<usize>,
-        values: &[f64],
+        values: &[T],
         perm: Option<(&[usize], &[usize])>,
         rhs: &mut [f64],
-    ) {
+    ) where
+        Self: ScratchFor<T>,
+    {
         let n = rhs.len();
-        let mut x = std::mem::take(&mut self.x);
-        x.resize(n, 0.0);
+        let mut scr = std::mem::take(self.scratch_for());
+        scr.x.resize(n, T::default());
         match perm {
             Some((fwd, _)) => {
-                for (xi, &f) in x.iter_mut().zip(fwd) {
-                    *xi = rhs[f];
+                for (xi, &f) in scr.x.iter_mut().zip(fwd) {
+                    *xi = T::from_f64(rhs[f]);
                 }
             }
-            None => x.copy_from_slice(rhs),
+            None => {
+                for (xi, &r) in scr.x.iter_mut().zip(rhs.iter()) {
+                    *xi = T::from_f64(r);
+                }
+            }
         }
-        self.forward(sym, values, &mut x);
-        self.backward(sym, values, &mut x);
+        self.forward(sym, values, &mut scr);
+        self.backward(sym, values, &mut scr);
         match perm {
             Some((_, inv)) => {
                 for (r, &i) in rhs.iter_mut().zip(inv) {
-                    *r = x[i];
+                    *r = scr.x[i].to_f64();
                 }
             }
-            None => rhs.copy_from_slice(&x),
+            None => {
+                for (r, &x) in rhs.iter_mut().zip(&scr.x) {
+                    *r = x.to_f64();
+                }
+            }
         }
-        self.x = x;
+        *self.scratch_for() = scr;
     }
 
-    fn forward(&mut self, sym: &SymbolicSupernodalCholesky<usize>, values: &[f64], x: &mut [f64]) {
+    fn forward<T: SolveScalar>(
+        &self,
+        sym: &SymbolicSupernodalCholesky<usize>,
+        values: &[T],
+        scr: &mut SolveScratch<T>,
+    ) {
         let top_index = &self.top_index;
+        let x = &mut scr.x;
         // Pieces, in parallel; each writes its own columns and its own top buffer.
-        run_pieces(&self.pieces, &mut self.scratch, x, 0, &|piece, scr, xl| {
-            scr.top.iter_mut().for_each(|v| *v = 0.0);
+        run_pieces(&self.pieces, &mut scr.pieces, x, 0, &|piece, ps, xl| {
+            ps.top.iter_mut().for_each(|v| *v = T::default());
             let c0 = piece.cols.start;
             for s in piece.sn.clone() {
-                let pattern =
-                    forward_block(sym, values, s, &mut xl[cols(sym, s, c0)], &mut scr.tmp);
-                for (&r, &t) in pattern.iter().zip(&scr.tmp) {
+                let pattern = forward_block(sym, values, s, &mut xl[cols(sym, s, c0)], &mut ps.tmp);
+                for (&r, &t) in pattern.iter().zip(&ps.tmp) {
                     if piece.cols.contains(&r) {
                         xl[r - c0] -= t;
                     } else {
-                        scr.top[top_index[r] as usize] += t;
+                        ps.top[top_index[r] as usize] += t;
                     }
                 }
             }
         });
-        for scr in &self.scratch {
-            for (&c, &v) in self.top_cols.iter().zip(&scr.top) {
+        for ps in &scr.pieces {
+            for (&c, &v) in self.top_cols.iter().zip(&ps.top) {
                 x[c] -= v;
             }
         }
         for &s in &self.top {
-            let pattern = forward_block(sym, values, s, &mut x[cols(sym, s, 0)], &mut self.top_tmp);
-            for (&r, &t) in pattern.iter().zip(&self.top_tmp) {
+            let pattern = forward_block(sym, values, s, &mut x[cols(sym, s, 0)], &mut scr.top_tmp);
+            for (&r, &t) in pattern.iter().zip(&scr.top_tmp) {
                 x[r] -= t;
             }
         }
     }
 
-    fn backward(&mut self, sym: &SymbolicSupernodalCholesky<usize>, values: &[f64], x: &mut [f64]) {
+    fn backward<T: SolveScalar>(
+        &self,
+        sym: &SymbolicSupernodalCholesky<usize>,
+        values: &[T],
+        scr: &mut SolveScratch<T>,
+    ) {
+        let x = &mut scr.x;
         for &s in self.top.iter().rev() {
             let pattern = sym.supernode(s).pattern();
-            for (t, &r) in self.top_tmp.iter_mut().zip(pattern) {
+            for (t, &r) in scr.top_tmp.iter_mut().zip(pattern) {
                 *t = x[r];
             }
-            backward_block(sym, values, s, &mut x[cols(sym, s, 0)], &self.top_tmp);
+            backward_block(sym, values, s, &mut x[cols(sym, s, 0)], &scr.top_tmp);
         }
-        for (v, &c) in self.top_x.iter_mut().zip(&self.top_cols) {
+        for (v, &c) in scr.top_x.iter_mut().zip(&self.top_cols) {
             *v = x[c];
         }
         let top_index = &self.top_index;
-        let top_x = &self.top_x;
-        run_pieces(&self.pieces, &mut self.scratch, x, 0, &|piece, scr, xl| {
+        let top_x = &scr.top_x;
+        run_pieces(&self.pieces, &mut scr.pieces, x, 0, &|piece, ps, xl| {
             let c0 = piece.cols.start;
             for s in piece.sn.clone().rev() {
                 let pattern = sym.supernode(s).pattern();
-                for (t, &r) in scr.tmp.iter_mut().zip(pattern) {
+                for (t, &r) in ps.tmp.iter_mut().zip(pattern) {
                     *t = if piece.cols.contains(&r) {
                         xl[r - c0]
                     } else {
                         top_x[top_index[r] as usize]
                     };
                 }
-                backward_block(sym, values, s, &mut xl[cols(sym, s, c0)], &scr.tmp);
+                backward_block(sym, values, s, &mut xl[cols(sym, s, c0)], &ps.tmp);
             }
         });
+    }
+}
+
+/// The solve scratch of a [`TreeSolve`] in precision `T`.
+pub trait ScratchFor<T> {
+    #[doc(hidden)]
+    fn scratch_for(&mut self) -> &mut SolveScratch<T>;
+}
+
+impl ScratchFor<f64> for TreeSolve {
+    fn scratch_for(&mut self) -> &mut SolveScratch<f64> {
+        &mut self.s64
+    }
+}
+
+impl ScratchFor<f32> for TreeSolve {
+    fn scratch_for(&mut self) -> &mut SolveScratch<f32> {
+        let s64 = &self.s64;
+        self.s32
+            .get_or_insert_with(|| SolveScratch::sized_like(s64))
     }
 }
 
@@ -819,14 +916,14 @@ fn run_split<S, R, T, K, F>(
 
 /// Runs `f` on every piece with its columns of `x` (which starts at column `offset`),
 /// splitting the list in halves under `rayon::join`.
-fn run_pieces<F>(
+fn run_pieces<T: Send, F>(
     pieces: &[Piece],
-    scratch: &mut [PieceScratch],
-    x: &mut [f64],
+    scratch: &mut [PieceScratch<T>],
+    x: &mut [T],
     offset: usize,
     f: &F,
 ) where
-    F: Fn(&Piece, &mut PieceScratch, &mut [f64]) + Sync,
+    F: Fn(&Piece, &mut PieceScratch<T>, &mut [T]) + Sync,
 {
     match pieces.len() {
         0 => {}
@@ -1018,5 +1115,62 @@ mod tests {
             .map(|(u, v)| (u - v).abs())
             .fold(0.0, f64::max);
         assert!(res < 1e-10, "residual {res}");
+    }
+
+    #[test]
+    fn single_precision_solves_are_close_and_do_not_depend_on_the_thread_count() {
+        let (a, pts) = wide_grid(60);
+        let order = nested_dissection(a.n, &a.col_ptr, &a.row_idx, &pts, DEFAULT_LEAF);
+        let mut chol = Cholesky::analyse(&a, Par::Seq, Some(&order)).unwrap();
+        chol.set_single_precision_solves(true);
+        chol.factor(&a).unwrap();
+        assert!(chol.solves_in_single_precision());
+        let b: Vec<f64> = (0..a.n)
+            .map(|i| ((i * 37 % 101) as f64 / 50.0) - 1.0)
+            .collect();
+        let mut reference = b.clone();
+        chol.solve_in_place_sequential(&mut reference);
+        let mut results = Vec::new();
+        for threads in [1, 2, 3] {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            let mut x = b.clone();
+            pool.install(|| chol.solve_in_place(&mut x));
+            results.push(x);
+        }
+        assert!(
+            results[0] == results[1] && results[1] == results[2],
+            "thread-count dependence"
+        );
+        let scale = reference.iter().map(|v| v.abs()).fold(0.0, f64::max);
+        let diff = results[0]
+            .iter()
+            .zip(&reference)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f64::max);
+        println!(
+            "single-precision solve off by {:.2e} of its scale",
+            diff / scale
+        );
+        // Single precision (2^-24 ≈ 6e-8) times the growth of this well-conditioned
+        // system's solve; and not exact, or it would not be a single-precision solve.
+        assert!(diff <= 1e-5 * scale, "off by {diff} (scale {scale})");
+        assert!(diff > 1e-12 * scale, "no rounding at all: {diff}");
+        // Switching back solves in double precision again.
+        chol.set_single_precision_solves(false);
+        assert!(!chol.solves_in_single_precision());
+        let mut x = b.clone();
+        chol.solve_in_place(&mut x);
+        let diff = x
+            .iter()
+            .zip(&reference)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f64::max);
+        assert!(
+            diff <= 1e-12 * scale,
+            "double-precision solve off by {diff}"
+        );
     }
 }

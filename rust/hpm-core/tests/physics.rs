@@ -1004,6 +1004,64 @@ fn a_restored_checkpoint_continues_bit_for_bit() {
 }
 
 #[test]
+fn the_symbolic_analysis_is_kept_across_list_rebuilds_and_resumes_bit_for_bit() {
+    let scene = StandingWave {
+        spacing: 0.1,
+        ..Default::default()
+    };
+    let wave = |threads: usize, reuse: u64| {
+        let (input, domain) = scene.build::<2>().unwrap();
+        let mut cfg = Config::<2>::new(0.1, 4e-3);
+        cfg.gravity[1] = -9.81;
+        cfg.skin = 0.05;
+        cfg.symbolic_reuse = reuse;
+        cfg.threads = threads;
+        Simulation::new(input, domain, cfg).unwrap()
+    };
+    let steps = 60;
+    let mut every = wave(2, 0);
+    every.advance(steps).unwrap();
+    let mut kept = wave(2, 4);
+    kept.advance(steps).unwrap();
+    println!(
+        "rebuilds {} / {}, analyses {} / {}, factorisations {} / {}",
+        every.rebuilds(),
+        kept.rebuilds(),
+        every.symbolic_analyses(),
+        kept.symbolic_analyses(),
+        every.factorizations(),
+        kept.factorizations()
+    );
+    assert!(every.rebuilds() >= 10, "too few rebuilds to test anything");
+    // Without reuse, every rebuild is followed by an analysis; with it, at most one in
+    // five (the truncated pattern may still force one if it loses definiteness).
+    assert!(every.symbolic_analyses() >= every.rebuilds());
+    assert!(5 * kept.symbolic_analyses() <= kept.rebuilds() + 5);
+    // The truncated pattern is only the Newton matrix and the preconditioner: the
+    // constraints are met to the same tolerance.
+    for d in kept.history() {
+        assert!(d.residual_max <= 1e-10, "residual {}", d.residual_max);
+    }
+    // A checkpoint taken while the factor's pattern is older than the lists resumes bit for
+    // bit.
+    let mut probe = wave(1, 4);
+    let mut split = None;
+    for s in 1..steps {
+        probe.advance(1).unwrap();
+        let since = probe
+            .checkpoint()
+            .factor
+            .map_or(0, |f| f.rebuilds_since_analysis);
+        if since >= 2 {
+            split = Some(s);
+            break;
+        }
+    }
+    let split = split.expect("no step where the pattern is two rebuilds old");
+    assert_resume_is_bitwise(&|t| wave(t, 4), split, steps);
+}
+
+#[test]
 fn a_checkpoint_of_another_scene_is_refused() {
     let scene = StandingWave {
         spacing: 0.1,

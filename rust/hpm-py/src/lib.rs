@@ -300,14 +300,14 @@ fn state_dict<'py, const D: usize>(
     d.set_item("list_positions", vec2d(py, &c.list_positions)?)?;
     d.set_item("rebuilds", c.rebuilds)?;
     d.set_item("factorizations", c.factorizations)?;
+    d.set_item("symbolic_analyses", c.symbolic_analyses)?;
     d.set_item("refactor_due", c.refactor_due)?;
     if let Some(f) = &c.factor {
-        d.set_item("factor_list_positions", vec2d(py, &f.list_positions)?)?;
         d.set_item("factor_pattern_positions", vec2d(py, &f.pattern_positions)?)?;
         d.set_item("factor_positions", vec2d(py, &f.factor_positions)?)?;
         d.set_item("factor_active", f.factor_active.clone().into_pyarray(py))?;
         d.set_item("factor_age", f.age)?;
-        d.set_item("factor_current_lists", f.current_lists)?;
+        d.set_item("factor_rebuilds_since_analysis", f.rebuilds_since_analysis)?;
     }
     Ok(d)
 }
@@ -376,12 +376,11 @@ fn checkpoint_from<const D: usize>(state: &Bound<'_, PyAny>) -> PyResult<hpm_cor
     }
     let factor = if has_item(state, "factor_positions") {
         Some(hpm_core::FactorCheckpoint {
-            list_positions: state_rows(state, "factor_list_positions")?,
             pattern_positions: state_rows(state, "factor_pattern_positions")?,
             factor_positions: state_rows(state, "factor_positions")?,
             factor_active: state_vec(state, "factor_active")?,
             age: state_scalar(state, "factor_age", "int")?,
-            current_lists: state_scalar(state, "factor_current_lists", "bool")?,
+            rebuilds_since_analysis: state_scalar(state, "factor_rebuilds_since_analysis", "int")?,
         })
     } else {
         None
@@ -402,6 +401,7 @@ fn checkpoint_from<const D: usize>(state: &Bound<'_, PyAny>) -> PyResult<hpm_cor
         list_positions: state_rows(state, "list_positions")?,
         rebuilds: state_scalar(state, "rebuilds", "int")?,
         factorizations: state_scalar(state, "factorizations", "int")?,
+        symbolic_analyses: state_scalar(state, "symbolic_analyses", "int")?,
         refactor_due: state_scalar(state, "refactor_due", "bool")?,
         factor,
     })
@@ -735,12 +735,15 @@ impl Simulation {
             d.set_item("core_radius", c.core_radius)?;
             d.set_item("core_pressure", c.core_pressure)?;
             d.set_item("skin", c.skin)?;
+            d.set_item("symbolic_reuse", c.symbolic_reuse)?;
+            d.set_item("single_precision_solves", c.single_precision_solves)?;
             d.set_item("threads", c.threads)?;
             d.set_item("gravity", c.gravity.as_slice().to_vec())?;
             d.set_item("n_particles", s.n_particles())?;
             d.set_item("n_fluid", s.n_fluid())?;
             d.set_item("neighbor_rebuilds", s.rebuilds())?;
             d.set_item("factorizations", s.factorizations())?;
+            d.set_item("symbolic_analyses", s.symbolic_analyses())?;
             let (rows, nnz, lnnz) = s.matrix_stats();
             d.set_item("matrix_rows", rows)?;
             d.set_item("matrix_nnz", nnz)?;
