@@ -315,3 +315,39 @@ def test_core_repulsion_is_inert_while_particles_keep_their_spacing() -> None:
         assert sim.info()["core_radius"] == radius
     np.testing.assert_array_equal(runs[0.0][0], runs[0.3][0])
     np.testing.assert_array_equal(runs[0.0][1], runs[0.3][1])
+
+
+def test_solve_precision_and_symbolic_reuse_change_the_cost_not_the_trajectory() -> None:
+    d = _drop(n=12)
+    runs = {}
+    for single, reuse in ((True, 1), (False, 0)):
+        sim = _core.Simulation(
+            d["positions"],
+            d["velocities"],
+            d["masses"],
+            d["kinds"],
+            dt=1e-3,
+            spacing=0.1,
+            skin=0.05,
+            single_precision_solves=single,
+            symbolic_reuse=reuse,
+        )
+        sim.step(30)
+        info = sim.info()
+        assert info["single_precision_solves"] is single
+        assert info["symbolic_reuse"] == reuse
+        assert sim.diagnostics()["residual_max"].max() <= 1e-10
+        runs[reuse] = (
+            sim.positions,
+            int(info["symbolic_analyses"]),
+            int(info["neighbor_rebuilds"]),
+        )
+    (q1, analyses1, rebuilds1), (q0, analyses0, rebuilds0) = runs[1], runs[0]
+    assert rebuilds0 == rebuilds1 >= 4
+    # Without reuse every rebuild is analysed again; with it, about every other one.
+    assert analyses0 >= rebuilds0
+    assert analyses1 < analyses0
+    # Both meet the constraints to the Newton tolerance: one trajectory, far below dx.
+    assert np.abs(q1 - q0).max() < 1e-6 * 0.1
+    with pytest.raises(OverflowError):
+        _make(symbolic_reuse=-1)

@@ -31,6 +31,11 @@ class Simulation:
     ``core_radius`` (spacings, below 1) and ``core_pressure`` (Pa) switch on a short-range
     repulsion ``φ(r) = P_c V̄ (1 − r/r_c)⁴`` between particles closer than ``r_c``: a term
     of ``U(q)`` that stops particle pairing and is inert while particles keep their spacing.
+    ``symbolic_reuse``: neighbour-list rebuilds across which the Cholesky factor's pattern
+    and symbolic analysis are kept (0: analyse after every rebuild).
+    ``single_precision_solves``: run the Cholesky solves (Newton directions, projection
+    preconditioner) in single precision on a rounded copy of the factor; the factorisation,
+    residuals and the projection's operator stay in double precision.
     """
 
     def __init__(
@@ -61,6 +66,8 @@ class Simulation:
         ordering: str = "nested-dissection",
         core_radius: float = 0.0,
         core_pressure: float = 0.0,
+        symbolic_reuse: int = 1,
+        single_precision_solves: bool = True,
     ) -> None: ...
     @property
     def dim(self) -> int: ...

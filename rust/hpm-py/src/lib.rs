@@ -210,6 +210,8 @@ fn build<const D: usize>(
     cfg.integrator = Integrator::parse(&config.integrator).map_err(to_py)?;
     cfg.core_radius = config.core_radius;
     cfg.core_pressure = config.core_pressure;
+    cfg.symbolic_reuse = config.symbolic_reuse;
+    cfg.single_precision_solves = config.single_precision_solves;
     let input = ParticleInput {
         positions: q,
         velocities: v,
@@ -236,6 +238,8 @@ struct ConfigArgs {
     integrator: String,
     core_radius: f64,
     core_pressure: f64,
+    symbolic_reuse: u64,
+    single_precision_solves: bool,
 }
 
 fn vec2d<'py, const D: usize>(
@@ -416,7 +420,8 @@ impl Simulation {
         tolerance=1e-10, max_newton=50, free_surface="reference".to_string(),
         rest_density=None, linear_solver="cholesky".to_string(), skin=0.3, threads=0,
         volumes=None, planar_walls=None, integrator="rattle".to_string(),
-        ordering="nested-dissection".to_string(), core_radius=0.0, core_pressure=0.0
+        ordering="nested-dissection".to_string(), core_radius=0.0, core_pressure=0.0,
+        symbolic_reuse=1, single_precision_solves=true
     ))]
     #[allow(clippy::too_many_arguments)]
     fn new(
@@ -446,6 +451,8 @@ impl Simulation {
         ordering: String,
         core_radius: f64,
         core_pressure: f64,
+        symbolic_reuse: u64,
+        single_precision_solves: bool,
     ) -> PyResult<Self> {
         let positions: PyArrayLike2<'_, f64, AllowTypeChange> =
             real_numbers(positions, "positions", false)?.extract()?;
@@ -504,6 +511,8 @@ impl Simulation {
             integrator,
             core_radius,
             core_pressure,
+            symbolic_reuse,
+            single_precision_solves,
         };
         let walls = planar_walls.unwrap_or_default();
         macro_rules! build_dim {
