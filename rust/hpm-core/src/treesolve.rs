@@ -1061,11 +1061,13 @@ mod tests {
         assert!(err.contains("not positive definite"), "{err}");
     }
 
-    #[test]
-    fn tree_solves_match_faer_and_do_not_depend_on_the_thread_count() {
+    /// The analysed and factored wide grid, a right-hand side, and faer's sequential
+    /// double-precision solution of it.
+    fn factored_grid(single: bool) -> (SymmetricMatrix, Cholesky, Vec<f64>, Vec<f64>) {
         let (a, pts) = wide_grid(60);
         let order = nested_dissection(a.n, &a.col_ptr, &a.row_idx, &pts, DEFAULT_LEAF);
         let mut chol = Cholesky::analyse(&a, Par::Seq, Some(&order)).unwrap();
+        chol.set_single_precision_solves(single);
         chol.factor(&a).unwrap();
         assert!(chol.solve_pieces() >= 4, "{} pieces", chol.solve_pieces());
         let b: Vec<f64> = (0..a.n)
@@ -1073,13 +1075,18 @@ mod tests {
             .collect();
         let mut reference = b.clone();
         chol.solve_in_place_sequential(&mut reference);
+        (a, chol, b, reference)
+    }
+
+    /// Tree solves of `b` on 1, 2 and 3 threads, checked to agree bit for bit.
+    fn solve_on_threads(chol: &mut Cholesky, b: &[f64]) -> Vec<f64> {
         let mut results = Vec::new();
         for threads in [1, 2, 3] {
             let pool = rayon::ThreadPoolBuilder::new()
                 .num_threads(threads)
                 .build()
                 .unwrap();
-            let mut x = b.clone();
+            let mut x = b.to_vec();
             pool.install(|| chol.solve_in_place(&mut x));
             results.push(x);
         }
@@ -1087,18 +1094,30 @@ mod tests {
             results[0] == results[1] && results[1] == results[2],
             "thread-count dependence"
         );
+        results.swap_remove(0)
+    }
+
+    /// Largest absolute difference, and the largest entry of `reference`.
+    fn max_diff(x: &[f64], reference: &[f64]) -> (f64, f64) {
         let scale = reference.iter().map(|v| v.abs()).fold(0.0, f64::max);
-        let diff = results[0]
+        let diff = x
             .iter()
-            .zip(&reference)
+            .zip(reference)
             .map(|(x, y)| (x - y).abs())
             .fold(0.0, f64::max);
+        (diff, scale)
+    }
+
+    #[test]
+    fn tree_solves_match_faer_and_do_not_depend_on_the_thread_count() {
+        let (a, mut chol, b, reference) = factored_grid(false);
+        let x = solve_on_threads(&mut chol, &b);
+        let (diff, scale) = max_diff(&x, &reference);
         assert!(
             diff <= 1e-12 * scale,
             "tree solve off by {diff} (scale {scale})"
         );
         // And it solves the system: A x = b.
-        let x = &results[0];
         let mut ax = vec![0.0; a.n];
         for c in 0..a.n {
             for p in a.col_ptr[c]..a.col_ptr[c + 1] {
@@ -1119,37 +1138,10 @@ mod tests {
 
     #[test]
     fn single_precision_solves_are_close_and_do_not_depend_on_the_thread_count() {
-        let (a, pts) = wide_grid(60);
-        let order = nested_dissection(a.n, &a.col_ptr, &a.row_idx, &pts, DEFAULT_LEAF);
-        let mut chol = Cholesky::analyse(&a, Par::Seq, Some(&order)).unwrap();
-        chol.set_single_precision_solves(true);
-        chol.factor(&a).unwrap();
+        let (_, mut chol, b, reference) = factored_grid(true);
         assert!(chol.solves_in_single_precision());
-        let b: Vec<f64> = (0..a.n)
-            .map(|i| ((i * 37 % 101) as f64 / 50.0) - 1.0)
-            .collect();
-        let mut reference = b.clone();
-        chol.solve_in_place_sequential(&mut reference);
-        let mut results = Vec::new();
-        for threads in [1, 2, 3] {
-            let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(threads)
-                .build()
-                .unwrap();
-            let mut x = b.clone();
-            pool.install(|| chol.solve_in_place(&mut x));
-            results.push(x);
-        }
-        assert!(
-            results[0] == results[1] && results[1] == results[2],
-            "thread-count dependence"
-        );
-        let scale = reference.iter().map(|v| v.abs()).fold(0.0, f64::max);
-        let diff = results[0]
-            .iter()
-            .zip(&reference)
-            .map(|(x, y)| (x - y).abs())
-            .fold(0.0, f64::max);
+        let x = solve_on_threads(&mut chol, &b);
+        let (diff, scale) = max_diff(&x, &reference);
         println!(
             "single-precision solve off by {:.2e} of its scale",
             diff / scale
@@ -1163,11 +1155,7 @@ mod tests {
         assert!(!chol.solves_in_single_precision());
         let mut x = b.clone();
         chol.solve_in_place(&mut x);
-        let diff = x
-            .iter()
-            .zip(&reference)
-            .map(|(x, y)| (x - y).abs())
-            .fold(0.0, f64::max);
+        let (diff, _) = max_diff(&x, &reference);
         assert!(
             diff <= 1e-12 * scale,
             "double-precision solve off by {diff}"
