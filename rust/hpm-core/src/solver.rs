@@ -260,7 +260,7 @@ impl Cholesky {
     /// Solves in single precision on a rounded copy of the factor (tree-parallel solves
     /// only; faer's solves stay in double precision). Half the memory traffic of the
     /// bandwidth-bound triangular sweeps, for a preconditioner perturbed at the 1e-7 level.
-    /// Takes effect at the next factorisation.
+    /// A factor already made is rounded at once.
     pub fn set_single_precision_solves(&mut self, single: bool) {
         self.single = single && self.tree.is_some();
         if !self.single {
@@ -323,11 +323,12 @@ impl Cholesky {
     /// (the same result for any thread count), otherwise by faer's solve.
     pub fn solve_in_place(&mut self, rhs: &mut [f64]) {
         debug_assert!(self.factored);
+        let single = self.solves_in_single_precision();
         if let (Some(tree), SymbolicCholeskyRaw::Supernodal(sn)) =
             (self.tree.as_mut(), self.symbolic.raw())
         {
             let perm = self.symbolic.perm().map(|p| p.arrays());
-            if self.single && self.single_ok {
+            if single {
                 tree.solve_in_place(sn, &self.l_single, perm, rhs);
             } else {
                 tree.solve_in_place(sn, &self.l_values, perm, rhs);

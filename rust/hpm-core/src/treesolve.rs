@@ -46,12 +46,14 @@ pub trait SolveScalar:
     + Sync
     + std::ops::SubAssign
     + std::ops::AddAssign
-    + std::ops::Sub<Output = Self>
 {
     const ONE: Self;
     const MINUS_ONE: Self;
     fn from_f64(v: f64) -> Self;
     fn to_f64(self) -> f64;
+    /// The solve scratch of `t` in this precision.
+    #[doc(hidden)]
+    fn scratch(t: &mut TreeSolve) -> &mut SolveScratch<Self>;
 }
 
 impl SolveScalar for f64 {
@@ -63,6 +65,9 @@ impl SolveScalar for f64 {
     fn to_f64(self) -> f64 {
         self
     }
+    fn scratch(t: &mut TreeSolve) -> &mut SolveScratch<Self> {
+        &mut t.s64
+    }
 }
 
 impl SolveScalar for f32 {
@@ -73,6 +78,10 @@ impl SolveScalar for f32 {
     }
     fn to_f64(self) -> f64 {
         self as f64
+    }
+    fn scratch(t: &mut TreeSolve) -> &mut SolveScratch<Self> {
+        let s64 = &t.s64;
+        t.s32.get_or_insert_with(|| SolveScratch::sized_like(s64))
     }
 }
 
@@ -531,11 +540,9 @@ impl TreeSolve {
         values: &[T],
         perm: Option<(&[usize], &[usize])>,
         rhs: &mut [f64],
-    ) where
-        Self: ScratchFor<T>,
-    {
+    ) {
         let n = rhs.len();
-        let mut scr = std::mem::take(self.scratch_for());
+        let mut scr = std::mem::take(T::scratch(self));
         scr.x.resize(n, T::default());
         match perm {
             Some((fwd, _)) => {
@@ -563,7 +570,7 @@ impl TreeSolve {
                 }
             }
         }
-        *self.scratch_for() = scr;
+        *T::scratch(self) = scr;
     }
 
     fn forward<T: SolveScalar>(
@@ -635,26 +642,6 @@ impl TreeSolve {
                 backward_block(sym, values, s, &mut xl[cols(sym, s, c0)], &ps.tmp);
             }
         });
-    }
-}
-
-/// The solve scratch of a [`TreeSolve`] in precision `T`.
-pub trait ScratchFor<T> {
-    #[doc(hidden)]
-    fn scratch_for(&mut self) -> &mut SolveScratch<T>;
-}
-
-impl ScratchFor<f64> for TreeSolve {
-    fn scratch_for(&mut self) -> &mut SolveScratch<f64> {
-        &mut self.s64
-    }
-}
-
-impl ScratchFor<f32> for TreeSolve {
-    fn scratch_for(&mut self) -> &mut SolveScratch<f32> {
-        let s64 = &self.s64;
-        self.s32
-            .get_or_insert_with(|| SolveScratch::sized_like(s64))
     }
 }
 
