@@ -121,6 +121,40 @@ def test_the_accurate_preset_sets_support_lattice_and_core_and_flags_override_it
     )
 
 
+def test_the_solve_options_reach_the_solver_and_keep_the_trajectory(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    base = ["run", "standing-wave", "--dx", "0.05", "--t-end", "0.04", "--quiet"]
+    runs = {}
+    for name, extra in (
+        ("default", []),
+        ("double", ["--symbolic-reuse", "0", "--solve-precision", "double"]),
+    ):
+        out = tmp_path / name
+        assert cli.main([*base, *extra, "--out", str(out)]) == 0
+        summary = json.loads((out / "summary.json").read_text())
+        with (out / "timeseries.csv").open(newline="") as fh:
+            rows = list(csv.DictReader(fh))
+        runs[name] = (summary, [float(r["eta_centre"]) for r in rows])
+    default, double = runs["default"][0], runs["double"][0]
+    assert (default["parameters"]["symbolic_reuse"], default["parameters"]["solve_precision"]) == (
+        1,
+        "single",
+    )
+    assert default["info"]["single_precision_solves"] is True
+    assert default["info"]["symbolic_reuse"] == 1
+    assert double["info"]["single_precision_solves"] is False
+    assert double["info"]["symbolic_reuse"] == 0
+    # Each rebuild gets its own analysis without reuse, so there are more of them.
+    assert double["info"]["symbolic_analyses"] > default["info"]["symbolic_analyses"]
+    # Both converge Newton to the same tolerance: the same wave to far below a spacing.
+    diff = max(abs(a - b) for a, b in zip(runs["default"][1], runs["double"][1], strict=True))
+    assert diff < 1e-6 * 0.05
+    code = cli.main([*base, "--symbolic-reuse", "-1", "--out", str(tmp_path / "bad")])
+    assert code == 2
+    assert "symbolic_reuse" in capsys.readouterr().err
+
+
 def test_invalid_input_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     # 2 m is not a whole number of 0.03 m spacings
     code = cli.main(

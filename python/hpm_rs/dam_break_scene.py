@@ -24,7 +24,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import runner, scenes
-from .standing_wave_scene import FluidSceneSpec, add_fluid_arguments, fluid_parameters
+from .standing_wave_scene import (
+    FluidSceneSpec,
+    add_fluid_arguments,
+    fluid_parameters,
+    solve_options,
+)
 
 __all__ = ["DamBreak", "front_comparison", "martin_moyce"]
 
@@ -148,6 +153,7 @@ class DamBreak(FluidSceneSpec):
             depth=p.get("depth"),
             tank_ratio=p["tank_ratio"],
             wall_ratio=p["wall_ratio"],
+            **solve_options(p),
         )
 
     def columns(self, sim: Any, params: dict[str, Any]) -> list[str]:

@@ -45,6 +45,7 @@ from typing import Any, Callable
 import numpy as np
 
 from . import geometry, runner
+from .standing_wave_scene import solve_options
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -190,6 +191,13 @@ def integer(doc: _Doc, key: tuple[Any, ...], value: Any) -> int:
     if isinstance(value, bool) or not isinstance(value, int):
         raise doc.fail(key, f"must be an integer, got {_type_name(value)}")
     return int(value)
+
+
+def count(doc: _Doc, key: tuple[Any, ...], value: Any) -> int:
+    v = integer(doc, key, value)
+    if v < 0:
+        raise doc.fail(key, f"must be non-negative, got {v}")
+    return v
 
 
 def boolean(doc: _Doc, key: tuple[Any, ...], value: Any) -> bool:
@@ -363,6 +371,8 @@ SOLVER_KEYS: dict[str, Check] = {
     "tolerance": positive,
     "core_radius": non_negative,
     "core_pressure": non_negative,
+    "symbolic_reuse": count,
+    "solve_precision": choice("single", "double"),
 }
 SOLVER_DEFAULTS = {
     "free_surface": "unilateral",
@@ -374,6 +384,8 @@ SOLVER_DEFAULTS = {
     "tolerance": 1e-10,
     "core_radius": 0.0,
     "core_pressure": 0.0,
+    "symbolic_reuse": 1,
+    "solve_precision": "single",
 }
 CUSTOM_TABLES = {
     "scene",
@@ -712,6 +724,7 @@ class FileScene(runner.SceneSpec):
             threads=int(params.get("threads", 0)),
             core_radius=float(params.get("core_radius", 0.0)),
             core_pressure=float(params.get("core_pressure", 0.0)),
+            **solve_options(params),
         )
 
     def columns(self, sim: Any, params: dict[str, Any]) -> list[str]:

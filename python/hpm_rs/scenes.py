@@ -51,6 +51,8 @@ def standing_wave_simulation(
     core_radius: float = 0.0,
     core_pressure: float = 0.0,
     relaxed_start: str | os.PathLike[str] | None = None,
+    symbolic_reuse: int = 1,
+    single_precision_solves: bool = True,
 ) -> _core.Simulation:
     """The paper's standing wave (Suzuki & Koshizuka, §3(1)) as a simulation.
 
@@ -74,6 +76,9 @@ def standing_wave_simulation(
     ``core_radius`` (spacings) and ``core_pressure`` (Pa) switch on the short-range repulsion
     against particle pairing (:class:`Simulation`; ``docs/method.md``), for the relaxation
     and the run alike.
+
+    ``symbolic_reuse`` and ``single_precision_solves`` set the Cholesky solver's costs
+    (:class:`Simulation`), for the relaxation and the run alike.
 
     ``relaxed_start`` names a ``.npz`` file that keeps the relaxed still-water set: if it holds
     the set for these parameters, the relaxation is skipped and the set is read from it;
@@ -118,8 +123,16 @@ def standing_wave_simulation(
     if lattice == "relaxed":
         if not (math.isfinite(relax_time) and relax_time >= 0.0):
             raise ValueError(f"relax_time must be a non-negative time, got {relax_time}")
+        solve_options: dict[str, Any] = {}
+        # Only settings off their defaults enter the key, so that sets kept before these
+        # options existed are still found.
+        if symbolic_reuse != 1:
+            solve_options["symbolic_reuse"] = symbolic_reuse
+        if not single_precision_solves:
+            solve_options["single_precision_solves"] = False
         key = json.dumps(
             {
+                **solve_options,
                 "version": _core.__version__,
                 "dim": dim,
                 "spacing": spacing,
@@ -163,6 +176,8 @@ def standing_wave_simulation(
                 tolerance=tolerance,
                 core_radius=core_radius,
                 core_pressure=core_pressure,
+                symbolic_reuse=symbolic_reuse,
+                single_precision_solves=single_precision_solves,
             )
             still.relax(math.ceil(relax_time / dt))
             still_kinds = np.asarray(still.kinds)
@@ -203,6 +218,8 @@ def standing_wave_simulation(
         tolerance=tolerance,
         core_radius=core_radius,
         core_pressure=core_pressure,
+        symbolic_reuse=symbolic_reuse,
+        single_precision_solves=single_precision_solves,
     )
 
 
@@ -255,6 +272,8 @@ def particle_simulation(
     core_radius: float = 0.0,
     core_pressure: float = 0.0,
     threads: int = 0,
+    symbolic_reuse: int = 1,
+    single_precision_solves: bool = True,
 ) -> _core.Simulation:
     """A simulation of an arbitrary :class:`~hpm_rs.geometry.ParticleSet` (the path of
     scene files and of the dam break). ``gravity`` defaults to ``(0, −9.81[, 0])``."""
@@ -284,6 +303,8 @@ def particle_simulation(
         tolerance=tolerance,
         core_radius=core_radius,
         core_pressure=core_pressure,
+        symbolic_reuse=symbolic_reuse,
+        single_precision_solves=single_precision_solves,
     )
 
 
@@ -344,6 +365,8 @@ def dam_break_simulation(
     density: float = 1000.0,
     tank_ratio: float = 4.0,
     wall_ratio: float = 3.0,
+    symbolic_reuse: int = 1,
+    single_precision_solves: bool = True,
 ) -> _core.Simulation:
     """The dam break of :func:`dam_break_particles` (``ceil(support)`` wall layers) under
     gravity ``−9.81 ŷ``, unilateral free surface by default."""
@@ -369,6 +392,8 @@ def dam_break_simulation(
         ordering=ordering,
         tolerance=tolerance,
         threads=threads,
+        symbolic_reuse=symbolic_reuse,
+        single_precision_solves=single_precision_solves,
     )
 
 

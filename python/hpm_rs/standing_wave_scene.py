@@ -24,12 +24,14 @@ __all__ = [
     "StandingWave",
     "add_fluid_arguments",
     "fluid_parameters",
+    "solve_options",
 ]
 
 SNAPSHOT_TIMES = (0.3, 0.6, 0.9, 1.1, 1.7)
 """Times of the particle snapshots (the paper's Fig. 3), s."""
 
 RMS_WINDOWS = (3.4, 5.0)
+"""Upper ends of the windows ``[0, t_max]`` of the RMS errors against theory, s."""
 
 PRESETS = ("paper", "accurate")
 """Named set-ups of the standing wave (``--preset``)."""
@@ -55,7 +57,6 @@ def preset_parameters(name: str, dx: float, dt: float) -> dict[str, Any]:
 
 RELAXED_START = "relaxed_start.npz"
 """File in the run folder that keeps the relaxed still-water set of ``--lattice relaxed``."""
-"""Upper ends of the windows ``[0, t_max]`` of the RMS errors against theory, s."""
 
 DENSITY = 1000.0
 
@@ -67,6 +68,8 @@ FLUID_DEFAULTS: dict[str, Any] = {
     "ordering": "nested-dissection",
     "integrator": "rattle",
     "tolerance": 1e-10,
+    "symbolic_reuse": 1,
+    "solve_precision": "single",
 }
 
 
@@ -114,6 +117,20 @@ def add_fluid_arguments(
         default=d["tolerance"],
         help=f"Newton tolerance on max|g|/V ({d['tolerance']:g})",
     )
+    parser.add_argument(
+        "--symbolic-reuse",
+        type=int,
+        default=d["symbolic_reuse"],
+        help="neighbour-list rebuilds across which the Cholesky pattern and symbolic "
+        f"analysis are kept ({d['symbolic_reuse']})",
+    )
+    parser.add_argument(
+        "--solve-precision",
+        choices=("single", "double"),
+        default=d["solve_precision"],
+        help="precision of the Cholesky triangular solves; the factorisation, residuals "
+        f"and tolerances stay double ({d['solve_precision']})",
+    )
 
 
 def fluid_parameters(args: argparse.Namespace) -> dict[str, Any]:
@@ -126,7 +143,21 @@ def fluid_parameters(args: argparse.Namespace) -> dict[str, Any]:
         "ordering": args.ordering,
         "integrator": args.integrator,
         "tolerance": args.tolerance,
+        "symbolic_reuse": args.symbolic_reuse,
+        "solve_precision": args.solve_precision,
     }
+
+
+def solve_options(params: dict[str, Any]) -> dict[str, Any]:
+    """The Cholesky cost settings of ``params`` as keyword arguments of the scene builders
+    (defaults for parameters written before they existed)."""
+    reuse = params.get("symbolic_reuse", 1)
+    if isinstance(reuse, bool) or not isinstance(reuse, int) or reuse < 0:
+        raise ValueError(f"symbolic_reuse must be a non-negative whole number, got {reuse!r}")
+    precision = params.get("solve_precision", "single")
+    if precision not in ("single", "double"):
+        raise ValueError(f"solve_precision must be 'single' or 'double', got {precision!r}")
+    return {"symbolic_reuse": reuse, "single_precision_solves": precision == "single"}
 
 
 class FluidSceneSpec(runner.SceneSpec):
@@ -259,6 +290,7 @@ class StandingWave(FluidSceneSpec):
             core_radius=p.get("core_radius", 0.0),
             core_pressure=p.get("core_pressure", 0.0),
             relaxed_start=relaxed_start,
+            **solve_options(p),
         )
 
     def build_in(self, params: dict[str, Any], out: Path) -> _core.Simulation:
