@@ -129,6 +129,49 @@ def test_a_kept_relaxed_set_of_other_parameters_is_relaxed_afresh(tmp_path: Path
     assert not np.array_equal(other.positions, fresh.positions)
 
 
+class _Stop(Exception):
+    pass
+
+
+def test_a_stopped_relaxation_goes_on_from_its_kept_state_bit_for_bit(tmp_path: Path) -> None:
+    kept = tmp_path / "relaxed.npz"
+    # 250 steps: two stretches of RELAX_SAVE_EVERY = 100 and one of 50
+    kw = {"spacing": 0.1, "dt": 4e-3, "lattice": "relaxed", "relax_time": 1.0}
+    kw |= {"support": 4.0, "core_radius": 0.5, "core_pressure": 10.0}
+    straight = standing_wave_simulation(**kw, threads=1)
+    reports: list[tuple[int, int]] = []
+
+    def stop_after_two(done: int, total: int) -> None:
+        reports.append((done, total))
+        if len(reports) == 2:
+            raise _Stop
+
+    with pytest.raises(_Stop):
+        standing_wave_simulation(**kw, threads=2, relaxed_start=kept, relax_progress=stop_after_two)
+    with np.load(kept) as f:
+        assert int(f["done"]) == 200 and int(f["total"]) == 250
+        assert "positions" not in f.files
+    in_progress = kept.read_bytes()
+    went_on = standing_wave_simulation(
+        **kw, threads=1, relaxed_start=kept, relax_progress=lambda d, t: reports.append((d, t))
+    )
+    # It went on from step 200, not from the start.
+    assert reports == [(100, 250), (200, 250), (250, 250)]
+    assert np.array_equal(went_on.positions, straight.positions)
+    assert np.array_equal(went_on.masses, straight.masses)
+    with np.load(kept) as f:
+        assert sorted(f.files) == ["key", "masses", "positions"]
+    # A relaxation in progress for other parameters is not taken up: it starts afresh.
+    kept.write_bytes(in_progress)
+    del reports[:]
+    standing_wave_simulation(
+        **{**kw, "relax_time": 0.8},
+        relaxed_start=kept,
+        relax_progress=lambda d, t: reports.append((d, t)),
+    )
+    assert reports == [(100, 200), (200, 200)]
+
+
 def test_periodic_checkpoints_and_a_failed_step_keep_the_last_good_state(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -130,9 +130,16 @@ class SceneSpec:
         """A fresh simulation at ``t = 0`` from the full parameter dict."""
         raise NotImplementedError
 
-    def build_in(self, params: dict[str, Any], out: Path) -> Any:
+    def build_in(
+        self,
+        params: dict[str, Any],
+        out: Path,
+        progress: Callable[[int, int], None] | None = None,
+    ) -> Any:
         """:meth:`build` for a run in folder ``out``, where a scene may keep what is costly to
-        make again (the standing wave's relaxed start), so that a resume need not redo it."""
+        make again (the standing wave's relaxed start), so that a resume need not redo it.
+        A scene whose set-up takes steps of its own (a relaxation) reports them as
+        ``progress(done, total)``."""
         return self.build(params)
 
     def start(self, sim: Any, params: dict[str, Any]) -> Any:
@@ -269,6 +276,39 @@ class Progress:
         elif self.shown and not self.quiet:
             self.stream.write("\n")
             self.stream.flush()
+
+
+class SetupProgress:
+    """Steps of a scene's set-up (the relaxation of a relaxed start) and their ETA, on one
+    stderr line."""
+
+    def __init__(self, what: str, quiet: bool) -> None:
+        self.what = what
+        self.quiet = quiet
+        self.started = time.perf_counter()
+        self.first: int | None = None
+        self.shown = False
+
+    def update(self, done: int, total: int) -> None:
+        if self.quiet:
+            return
+        now = time.perf_counter()
+        if self.first is None:
+            # A set-up that continues a kept one starts its clock at the first report.
+            self.first, self.started = done, now
+            rate = math.nan
+        else:
+            rate = (done - self.first) / (now - self.started) if now > self.started else math.nan
+        eta = (total - done) / rate if rate > 0 else math.inf
+        eta_s = time.strftime("%H:%M:%S", time.gmtime(eta)) if math.isfinite(eta) else "--:--:--"
+        sys.stderr.write(f"\r  {self.what}: step {done}/{total}  |  ETA {eta_s} ")
+        sys.stderr.flush()
+        self.shown = True
+
+    def close(self) -> None:
+        if self.shown:
+            sys.stderr.write("\n")
+            sys.stderr.flush()
 
 
 # ---- checkpoints ------------------------------------------------------------------------
@@ -464,7 +504,11 @@ def run(
     setup_start = time.perf_counter()
     try:
         if sim is None:
-            sim = spec.build_in(params, out)
+            setup = SetupProgress("relaxing", quiet)
+            try:
+                sim = spec.build_in(params, out, setup.update)
+            finally:
+                setup.close()
         ctx = spec.start(sim, params)
         prior_history: dict[str, NDArray[np.float64]] = {}
         snapshots: list[dict[str, Any]] = []

@@ -53,6 +53,7 @@ def standing_wave_simulation(
     relaxed_start: str | os.PathLike[str] | None = None,
     symbolic_reuse: int = 1,
     single_precision_solves: bool = True,
+    relax_progress: Callable[[int, int], None] | None = None,
 ) -> _core.Simulation:
     """The paper's standing wave (Suzuki & Koshizuka, §3(1)) as a simulation.
 
@@ -83,7 +84,10 @@ def standing_wave_simulation(
     ``relaxed_start`` names a ``.npz`` file that keeps the relaxed still-water set: if it holds
     the set for these parameters, the relaxation is skipped and the set is read from it;
     otherwise the relaxation runs and the file is (re)written. The relaxation is deterministic,
-    so both give the same simulation bit for bit (``hpm-rs resume`` relies on it).
+    so both give the same simulation bit for bit (``hpm-rs resume`` relies on it). While
+    the relaxation runs, the file keeps its state every :data:`RELAX_SAVE_EVERY` steps, and a
+    relaxation that was stopped continues from there, to the same set bit for bit.
+    ``relax_progress(done, total)`` is called after each of those stretches of steps.
     """
     if lattice not in ("square", "relaxed"):
         raise ValueError(f"lattice must be 'square' or 'relaxed', got {lattice!r}")
@@ -179,7 +183,7 @@ def standing_wave_simulation(
                 symbolic_reuse=symbolic_reuse,
                 single_precision_solves=single_precision_solves,
             )
-            still.relax(math.ceil(relax_time / dt))
+            _relax(still, math.ceil(relax_time / dt), relaxed_start, key, relax_progress)
             still_kinds = np.asarray(still.kinds)
             settled = np.asarray(still.positions, dtype=np.float64)[still_kinds == 0]
             still_mass = np.asarray(still.masses, dtype=np.float64)[still_kinds == 0]
@@ -223,6 +227,61 @@ def standing_wave_simulation(
     )
 
 
+RELAX_SAVE_EVERY = 100
+"""Relaxation steps between two saves of a relaxation in progress (``relaxed_start``)."""
+
+
+def _relax(
+    still: _core.Simulation,
+    total: int,
+    path: str | os.PathLike[str] | None,
+    key: str,
+    progress: Callable[[int, int], None] | None,
+) -> None:
+    """``still.relax(total)`` in stretches of :data:`RELAX_SAVE_EVERY` steps, continuing a
+    relaxation kept in ``path`` and keeping its state there after each stretch.
+
+    The stretches give the same set bit for bit as one call: the kinetic damping compares
+    each step's kinetic energy with the last one's, which a new call takes from the state
+    (zero after a reset), and a restored state continues bit for bit."""
+    done = 0
+    kept = _read_relaxation_in_progress(path, key, total)
+    if kept is not None:
+        done, state = kept
+        still.load_state(state)
+    while done < total:
+        n = min(RELAX_SAVE_EVERY, total - done)
+        still.relax(n)
+        done += n
+        if path is not None and done < total:
+            arrays = {f"state.{k}": np.asarray(v) for k, v in dict(still.state()).items()}
+            _write_npz(
+                path, key=np.array(key), done=np.array(done), total=np.array(total), **arrays
+            )
+        if progress is not None:
+            progress(done, total)
+
+
+def _read_relaxation_in_progress(
+    path: str | os.PathLike[str] | None, key: str, total: int
+) -> tuple[int, dict[str, Any]] | None:
+    """The steps done and the state of a relaxation with parameters ``key`` kept in
+    ``path``, else None."""
+    if path is None or not Path(path).is_file():
+        return None
+    try:
+        with np.load(Path(path), allow_pickle=False) as f:
+            if str(f["key"]) != key or "done" not in f.files or int(f["total"]) != total:
+                return None
+            done = int(f["done"])
+            state = {k[6:]: f[k] for k in f.files if k.startswith("state.")}
+    except (OSError, KeyError, ValueError):
+        return None
+    if not 0 < done < total:
+        return None
+    return done, state
+
+
 def _read_relaxed_start(
     path: str | os.PathLike[str] | None, key: str
 ) -> tuple[np.ndarray, np.ndarray] | None:
@@ -231,7 +290,7 @@ def _read_relaxed_start(
         return None
     try:
         with np.load(Path(path), allow_pickle=False) as f:
-            if str(f["key"]) != key:
+            if str(f["key"]) != key or "positions" not in f.files:
                 return None
             positions = np.array(f["positions"], dtype=np.float64)
             masses = np.array(f["masses"], dtype=np.float64)
@@ -245,10 +304,14 @@ def _read_relaxed_start(
 def _write_relaxed_start(
     path: str | os.PathLike[str], key: str, positions: np.ndarray, masses: np.ndarray
 ) -> None:
+    _write_npz(path, key=np.array(key), positions=positions, masses=masses)
+
+
+def _write_npz(path: str | os.PathLike[str], **arrays: Any) -> None:
     target = Path(path)
     tmp = target.with_name(f".{target.name}.tmp")
     with tmp.open("wb") as fh:
-        np.savez(fh, key=np.array(key), positions=positions, masses=masses)
+        np.savez(fh, **arrays)
     os.replace(tmp, target)
 
 

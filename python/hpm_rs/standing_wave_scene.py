@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import math
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -266,7 +267,12 @@ class StandingWave(FluidSceneSpec):
             "core_pressure": pick("core_pressure"),
         }
 
-    def build(self, params: dict[str, Any], relaxed_start: Path | None = None) -> _core.Simulation:
+    def build(
+        self,
+        params: dict[str, Any],
+        relaxed_start: Path | None = None,
+        progress: Callable[[int, int], None] | None = None,
+    ) -> _core.Simulation:
         p = params
         return scenes.standing_wave_simulation(
             dim=p["dim"],
@@ -290,15 +296,22 @@ class StandingWave(FluidSceneSpec):
             core_radius=p.get("core_radius", 0.0),
             core_pressure=p.get("core_pressure", 0.0),
             relaxed_start=relaxed_start,
+            relax_progress=progress,
             **solve_options(p),
         )
 
-    def build_in(self, params: dict[str, Any], out: Path) -> _core.Simulation:
+    def build_in(
+        self,
+        params: dict[str, Any],
+        out: Path,
+        progress: Callable[[int, int], None] | None = None,
+    ) -> _core.Simulation:
         # The relaxed still-water set is kept in the run folder: a resume reads it back
         # instead of relaxing again (bit for bit the same set; the checkpoint's
-        # fingerprint check guards the rest).
+        # fingerprint check guards the rest), and a relaxation that was stopped goes on
+        # from the state kept there.
         if params.get("lattice", "square") == "relaxed":
-            return self.build(params, out / RELAXED_START)
+            return self.build(params, out / RELAXED_START, progress)
         return self.build(params)
 
     def start(self, sim: Any, params: dict[str, Any]) -> surface.SurfaceProbe:
