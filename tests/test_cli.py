@@ -129,6 +129,7 @@ def test_the_solve_options_reach_the_solver_and_keep_the_trajectory(
     for name, extra in (
         ("default", []),
         ("double", ["--symbolic-reuse", "0", "--solve-precision", "double"]),
+        ("lagged", ["--refactor-newton", "6"]),
     ):
         out = tmp_path / name
         assert cli.main([*base, *extra, "--out", str(out)]) == 0
@@ -147,12 +148,18 @@ def test_the_solve_options_reach_the_solver_and_keep_the_trajectory(
     assert double["info"]["symbolic_reuse"] == 0
     # Each rebuild gets its own analysis without reuse, so there are more of them.
     assert double["info"]["symbolic_analyses"] > default["info"]["symbolic_analyses"]
+    # A factor kept while Newton needs at most 6 iterations is rebuilt less often.
+    lagged = runs["lagged"][0]
+    assert (default["info"]["refactor_newton"], lagged["info"]["refactor_newton"]) == (0, 6)
+    assert lagged["info"]["factorizations"] < default["info"]["factorizations"]
     # Both converge Newton to the same tolerance: the same wave to far below a spacing.
-    diff = max(abs(a - b) for a, b in zip(runs["default"][1], runs["double"][1], strict=True))
-    assert diff < 1e-6 * 0.05
-    code = cli.main([*base, "--symbolic-reuse", "-1", "--out", str(tmp_path / "bad")])
-    assert code == 2
-    assert "symbolic_reuse" in capsys.readouterr().err
+    for other in ("double", "lagged"):
+        diff = max(abs(a - b) for a, b in zip(runs["default"][1], runs[other][1], strict=True))
+        assert diff < 1e-6 * 0.05, other
+    for flag in ("--symbolic-reuse", "--refactor-newton"):
+        code = cli.main([*base, flag, "-1", "--out", str(tmp_path / "bad")])
+        assert code == 2
+        assert flag[2:].replace("-", "_") in capsys.readouterr().err
 
 
 def test_invalid_input_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -36,6 +36,9 @@ class Simulation:
     ``single_precision_solves``: run the Cholesky solves (Newton directions, projection
     preconditioner) in single precision on a rounded copy of the factor; the factorisation,
     residuals and the projection's operator stay in double precision.
+    ``refactor_newton``: keep the Cholesky factor across steps until a step needs more
+    Newton iterations than this (or 12 projection iterations, or the factor is 200 steps
+    old); 0 refactorises at ``q^{n+1}`` after every step.
     """
 
     def __init__(
@@ -68,6 +71,7 @@ class Simulation:
         core_pressure: float = 0.0,
         symbolic_reuse: int = 1,
         single_precision_solves: bool = True,
+        refactor_newton: int = 0,
     ) -> None: ...
     @property
     def dim(self) -> int: ...
@@ -123,8 +127,8 @@ class Simulation:
     def info(self) -> dict[str, object]:
         """Parameters and counters: dim, spacing, support, support_radius, kernel, dt,
         tolerance, free_surface, linear_solver, ordering, integrator, core_radius,
-        core_pressure, skin, symbolic_reuse, single_precision_solves, threads, gravity,
-        n_particles, n_fluid, neighbor_rebuilds, factorizations, symbolic_analyses,
+        core_pressure, skin, symbolic_reuse, single_precision_solves, refactor_newton, threads,
+        gravity, n_particles, n_fluid, neighbor_rebuilds, factorizations, symbolic_analyses,
         matrix_rows, matrix_nnz, factor_nnz, box_lo, box_hi, periodic, and slab_thickness
         (3D slabs)."""
 

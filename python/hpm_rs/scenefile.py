@@ -373,6 +373,7 @@ SOLVER_KEYS: dict[str, Check] = {
     "core_pressure": non_negative,
     "symbolic_reuse": count,
     "solve_precision": choice("single", "double"),
+    "refactor_newton": count,
 }
 SOLVER_DEFAULTS = {
     "free_surface": "unilateral",
@@ -386,6 +387,7 @@ SOLVER_DEFAULTS = {
     "core_pressure": 0.0,
     "symbolic_reuse": 1,
     "solve_precision": "single",
+    "refactor_newton": 0,
 }
 CUSTOM_TABLES = {
     "scene",

@@ -53,6 +53,7 @@ def standing_wave_simulation(
     relaxed_start: str | os.PathLike[str] | None = None,
     symbolic_reuse: int = 1,
     single_precision_solves: bool = True,
+    refactor_newton: int = 0,
     relax_progress: Callable[[int, int], None] | None = None,
 ) -> _core.Simulation:
     """The paper's standing wave (Suzuki & Koshizuka, §3(1)) as a simulation.
@@ -78,8 +79,8 @@ def standing_wave_simulation(
     against particle pairing (:class:`Simulation`; ``docs/method.md``), for the relaxation
     and the run alike.
 
-    ``symbolic_reuse`` and ``single_precision_solves`` set the Cholesky solver's costs
-    (:class:`Simulation`), for the relaxation and the run alike.
+    ``symbolic_reuse``, ``single_precision_solves`` and ``refactor_newton`` set the Cholesky
+    solver's costs (:class:`Simulation`), for the relaxation and the run alike.
 
     ``relaxed_start`` names a ``.npz`` file that keeps the relaxed still-water set: if it holds
     the set for these parameters, the relaxation is skipped and the set is read from it;
@@ -134,6 +135,8 @@ def standing_wave_simulation(
             solve_options["symbolic_reuse"] = symbolic_reuse
         if not single_precision_solves:
             solve_options["single_precision_solves"] = False
+        if refactor_newton != 0:
+            solve_options["refactor_newton"] = refactor_newton
         key = json.dumps(
             {
                 **solve_options,
@@ -182,6 +185,7 @@ def standing_wave_simulation(
                 core_pressure=core_pressure,
                 symbolic_reuse=symbolic_reuse,
                 single_precision_solves=single_precision_solves,
+                refactor_newton=refactor_newton,
             )
             _relax(still, math.ceil(relax_time / dt), relaxed_start, key, relax_progress)
             still_kinds = np.asarray(still.kinds)
@@ -224,6 +228,7 @@ def standing_wave_simulation(
         core_pressure=core_pressure,
         symbolic_reuse=symbolic_reuse,
         single_precision_solves=single_precision_solves,
+        refactor_newton=refactor_newton,
     )
 
 
@@ -337,6 +342,7 @@ def particle_simulation(
     threads: int = 0,
     symbolic_reuse: int = 1,
     single_precision_solves: bool = True,
+    refactor_newton: int = 0,
 ) -> _core.Simulation:
     """A simulation of an arbitrary :class:`~hpm_rs.geometry.ParticleSet` (the path of
     scene files and of the dam break). ``gravity`` defaults to ``(0, −9.81[, 0])``."""
@@ -368,6 +374,7 @@ def particle_simulation(
         core_pressure=core_pressure,
         symbolic_reuse=symbolic_reuse,
         single_precision_solves=single_precision_solves,
+        refactor_newton=refactor_newton,
     )
 
 
@@ -430,6 +437,7 @@ def dam_break_simulation(
     wall_ratio: float = 3.0,
     symbolic_reuse: int = 1,
     single_precision_solves: bool = True,
+    refactor_newton: int = 0,
 ) -> _core.Simulation:
     """The dam break of :func:`dam_break_particles` (``ceil(support)`` wall layers) under
     gravity ``−9.81 ŷ``, unilateral free surface by default."""
@@ -457,6 +465,7 @@ def dam_break_simulation(
         threads=threads,
         symbolic_reuse=symbolic_reuse,
         single_precision_solves=single_precision_solves,
+        refactor_newton=refactor_newton,
     )
 
 

@@ -71,6 +71,7 @@ FLUID_DEFAULTS: dict[str, Any] = {
     "tolerance": 1e-10,
     "symbolic_reuse": 1,
     "solve_precision": "single",
+    "refactor_newton": 0,
 }
 
 
@@ -132,6 +133,13 @@ def add_fluid_arguments(
         help="precision of the Cholesky triangular solves; the factorisation, residuals "
         f"and tolerances stay double ({d['solve_precision']})",
     )
+    parser.add_argument(
+        "--refactor-newton",
+        type=int,
+        default=d["refactor_newton"],
+        help="keep the Cholesky factor until a step needs more Newton iterations than this "
+        f"(0: refactorise after every step) ({d['refactor_newton']})",
+    )
 
 
 def fluid_parameters(args: argparse.Namespace) -> dict[str, Any]:
@@ -146,19 +154,23 @@ def fluid_parameters(args: argparse.Namespace) -> dict[str, Any]:
         "tolerance": args.tolerance,
         "symbolic_reuse": args.symbolic_reuse,
         "solve_precision": args.solve_precision,
+        "refactor_newton": args.refactor_newton,
     }
 
 
 def solve_options(params: dict[str, Any]) -> dict[str, Any]:
     """The Cholesky cost settings of ``params`` as keyword arguments of the scene builders
     (defaults for parameters written before they existed)."""
-    reuse = params.get("symbolic_reuse", 1)
-    if isinstance(reuse, bool) or not isinstance(reuse, int) or reuse < 0:
-        raise ValueError(f"symbolic_reuse must be a non-negative whole number, got {reuse!r}")
+    counts = {}
+    for name, default in (("symbolic_reuse", 1), ("refactor_newton", 0)):
+        v = params.get(name, default)
+        if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+            raise ValueError(f"{name} must be a non-negative whole number, got {v!r}")
+        counts[name] = v
     precision = params.get("solve_precision", "single")
     if precision not in ("single", "double"):
         raise ValueError(f"solve_precision must be 'single' or 'double', got {precision!r}")
-    return {"symbolic_reuse": reuse, "single_precision_solves": precision == "single"}
+    return {**counts, "single_precision_solves": precision == "single"}
 
 
 class FluidSceneSpec(runner.SceneSpec):

@@ -212,6 +212,7 @@ fn build<const D: usize>(
     cfg.core_pressure = config.core_pressure;
     cfg.symbolic_reuse = config.symbolic_reuse;
     cfg.single_precision_solves = config.single_precision_solves;
+    cfg.refactor_newton = config.refactor_newton;
     let input = ParticleInput {
         positions: q,
         velocities: v,
@@ -240,6 +241,7 @@ struct ConfigArgs {
     core_pressure: f64,
     symbolic_reuse: u64,
     single_precision_solves: bool,
+    refactor_newton: u32,
 }
 
 fn vec2d<'py, const D: usize>(
@@ -421,7 +423,7 @@ impl Simulation {
         rest_density=None, linear_solver="cholesky".to_string(), skin=0.3, threads=0,
         volumes=None, planar_walls=None, integrator="rattle".to_string(),
         ordering="nested-dissection".to_string(), core_radius=0.0, core_pressure=0.0,
-        symbolic_reuse=1, single_precision_solves=true
+        symbolic_reuse=1, single_precision_solves=true, refactor_newton=0
     ))]
     #[allow(clippy::too_many_arguments)]
     fn new(
@@ -453,6 +455,7 @@ impl Simulation {
         core_pressure: f64,
         symbolic_reuse: u64,
         single_precision_solves: bool,
+        refactor_newton: u32,
     ) -> PyResult<Self> {
         let positions: PyArrayLike2<'_, f64, AllowTypeChange> =
             real_numbers(positions, "positions", false)?.extract()?;
@@ -513,6 +516,7 @@ impl Simulation {
             core_pressure,
             symbolic_reuse,
             single_precision_solves,
+            refactor_newton,
         };
         let walls = planar_walls.unwrap_or_default();
         macro_rules! build_dim {
@@ -746,6 +750,7 @@ impl Simulation {
             d.set_item("skin", c.skin)?;
             d.set_item("symbolic_reuse", c.symbolic_reuse)?;
             d.set_item("single_precision_solves", c.single_precision_solves)?;
+            d.set_item("refactor_newton", c.refactor_newton)?;
             d.set_item("threads", c.threads)?;
             d.set_item("gravity", c.gravity.as_slice().to_vec())?;
             d.set_item("n_particles", s.n_particles())?;
