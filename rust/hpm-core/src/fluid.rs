@@ -428,9 +428,10 @@ pub fn newton_pattern<const D: usize>(
 ///
 /// Column `i` at a time (columns in parallel): `A_ji = Σ_k (∂g_i/∂q_k)·(∂g_j/∂q_k)/m_k`
 /// over the fluid neighbours `k` of `i` (ascending) and their neighbours `j ≥ i` in the
-/// pattern, accumulated through a row-to-slot map. Each entry receives its terms in
-/// ascending `k`, so the values are those of the entry-by-entry merge of the two lists
-/// ([`assemble_newton_matrix_by_merge`]) bit for bit, for about a quarter of the work.
+/// pattern (found from the first `j ≥ i` of `k`'s sorted list), accumulated through a
+/// row-to-slot map. Each entry receives its terms in ascending `k`, so the values are those
+/// of the entry-by-entry merge of the two lists ([`assemble_newton_matrix_by_merge`]) bit
+/// for bit, for about an eighth of the work.
 pub fn assemble_newton_matrix<const D: usize>(
     model: &FluidModel<D>,
     nl: &NeighborList,
@@ -477,9 +478,17 @@ pub fn assemble_newton_matrix<const D: usize>(
                 } else {
                     geom.e[si] * (geom.c[i] * mk * geom.dw[si])
                 };
-                for sk in nl.range(k) {
+                // The lists are sorted by index (walls last): start at the first j ≥ i and
+                // stop at the first wall.
+                let range = nl.range(k);
+                let first =
+                    range.start + nl.index[range.clone()].partition_point(|&j| (j as usize) < i);
+                for sk in first..range.end {
                     let j = nl.index[sk] as usize;
-                    if j < i || j >= nm || (j != k && geom.dw[sk] == 0.0) {
+                    if j >= nm {
+                        break;
+                    }
+                    if j != k && geom.dw[sk] == 0.0 {
                         continue;
                     }
                     let s = slot_of[j];
