@@ -89,6 +89,19 @@ def test_run_standing_wave_from_a_relaxed_particle_set(tmp_path: Path) -> None:
     assert float(rows[0]["eta_centre"]) == pytest.approx(-0.1)
 
 
+def test_the_relaxation_shows_its_progress_unless_quiet(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    args = ["run", "standing-wave", "--dx", "0.1", "--dt", "4e-3", "--t-end", "0.008"]
+    args += ["--lattice", "relaxed", "--relax-time", "0.8"]
+    assert cli.main([*args, "--out", str(tmp_path / "shown")]) == 0
+    err = capsys.readouterr().err
+    # 200 steps, reported after each stretch of 100
+    assert "relaxing: step 100/200" in err and "relaxing: step 200/200" in err
+    assert cli.main([*args, "--quiet", "--out", str(tmp_path / "quiet")]) == 0
+    assert "relaxing" not in capsys.readouterr().err
+
+
 def test_the_accurate_preset_sets_support_lattice_and_core_and_flags_override_it(
     tmp_path: Path,
 ) -> None:
