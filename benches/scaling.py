@@ -52,7 +52,7 @@ def measure(dx: float, steps: int, warmup: int, threads: int, rebuilds: int) -> 
     info0 = dict(sim.info())
     h0 = len(sim.diagnostics()["newton_iterations"])
     first = sim.step_count
-    r0 = _rebuilds(sim)
+    r0 = int(info0["neighbor_rebuilds"])
     t0 = time.perf_counter()
     # Whole cycles: at least `steps` steps and `rebuilds` rebuilds, ending with a step that
     # rebuilt the lists.
@@ -79,7 +79,7 @@ def measure(dx: float, steps: int, warmup: int, threads: int, rebuilds: int) -> 
         "newton_per_step": float(np.mean(newton)),
         "phases_per_step": phases,
         "steps_timed": steps,
-        "list_rebuilds": int(info1["neighbor_rebuilds"]) - int(info0["neighbor_rebuilds"]),
+        "list_rebuilds": int(info1["neighbor_rebuilds"]) - r0,
         "symbolic_analyses": int(info1["symbolic_analyses"]) - int(info0["symbolic_analyses"]),
     }
 

@@ -262,10 +262,9 @@ class Progress:
         done = steps - self.start_step
         rate = done / elapsed if elapsed > 0 else 0.0
         eta = (self.n_total - steps) / rate if rate > 0 else math.inf
-        eta_s = time.strftime("%H:%M:%S", time.gmtime(eta)) if math.isfinite(eta) else "--:--:--"
         self.stream.write(
             f"\r  t = {t:7.3f} / {self.t_end:.3f} s  |  step {steps}/{self.n_total}  |  "
-            f"{rate:8.1f} steps/s  |  ETA {eta_s} "
+            f"{rate:8.1f} steps/s  |  ETA {_eta_text(eta)} "
         )
         self.stream.flush()
         self.shown = True
@@ -276,6 +275,10 @@ class Progress:
         elif self.shown and not self.quiet:
             self.stream.write("\n")
             self.stream.flush()
+
+
+def _eta_text(seconds: float) -> str:
+    return time.strftime("%H:%M:%S", time.gmtime(seconds)) if math.isfinite(seconds) else "--:--:--"
 
 
 class SetupProgress:
@@ -300,8 +303,7 @@ class SetupProgress:
         else:
             rate = (done - self.first) / (now - self.started) if now > self.started else math.nan
         eta = (total - done) / rate if rate > 0 else math.inf
-        eta_s = time.strftime("%H:%M:%S", time.gmtime(eta)) if math.isfinite(eta) else "--:--:--"
-        sys.stderr.write(f"\r  {self.what}: step {done}/{total}  |  ETA {eta_s} ")
+        sys.stderr.write(f"\r  {self.what}: step {done}/{total}  |  ETA {_eta_text(eta)} ")
         sys.stderr.flush()
         self.shown = True
 
@@ -327,6 +329,17 @@ def _atomic_write(path: Path, write: Callable[[IO[bytes]], None]) -> None:
             tmp.unlink()
 
 
+def state_arrays(sim: Any) -> dict[str, NDArray[Any]]:
+    """``sim.state()`` as arrays named ``state.KEY``, for an ``.npz`` file."""
+    return {f"state.{key}": np.asarray(value) for key, value in dict(sim.state()).items()}
+
+
+def state_of(arrays: Any) -> dict[str, Any]:
+    """The state kept by :func:`state_arrays` in ``arrays`` (a dict or an open ``.npz``),
+    for ``sim.load_state``."""
+    return {k[6:]: arrays[k] for k in arrays if k.startswith("state.")}
+
+
 def write_checkpoint(
     path: Path,
     scene: str,
@@ -337,9 +350,7 @@ def write_checkpoint(
 ) -> None:
     """Writes ``sim``'s state, the run's parameters, its per-step history and its
     snapshots to ``path`` atomically."""
-    arrays: dict[str, Any] = {}
-    for key, value in dict(sim.state()).items():
-        arrays[f"state.{key}"] = np.asarray(value)
+    arrays: dict[str, Any] = state_arrays(sim)
     for key, value in history.items():
         arrays[f"history.{key}"] = np.asarray(value, dtype=np.float64)
     for k, snap in enumerate(snapshots):
@@ -374,7 +385,7 @@ def load_checkpoint(path: Path) -> dict[str, Any]:
         raise ValueError(f"{path}: unreadable metadata: {exc}") from exc
     if not isinstance(meta, dict) or meta.get("format") != FORMAT_VERSION:
         raise ValueError(f"{path}: unsupported checkpoint format {meta!r:.80}")
-    state = {k[6:]: v for k, v in data.items() if k.startswith("state.")}
+    state = state_of(data)
     history = {k[8:]: v for k, v in data.items() if k.startswith("history.")}
     snapshots: list[dict[str, Any]] = []
     for k in range(int(meta.get("snapshots", 0))):

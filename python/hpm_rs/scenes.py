@@ -11,7 +11,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from . import _core, geometry
+from . import _core, geometry, runner
 
 __all__ = [
     "GRAVITY",
@@ -259,9 +259,12 @@ def _relax(
         still.relax(n)
         done += n
         if path is not None and done < total:
-            arrays = {f"state.{k}": np.asarray(v) for k, v in dict(still.state()).items()}
             _write_npz(
-                path, key=np.array(key), done=np.array(done), total=np.array(total), **arrays
+                path,
+                key=np.array(key),
+                done=np.array(done),
+                total=np.array(total),
+                **runner.state_arrays(still),
             )
         if progress is not None:
             progress(done, total)
@@ -279,7 +282,7 @@ def _read_relaxation_in_progress(
             if str(f["key"]) != key or "done" not in f.files or int(f["total"]) != total:
                 return None
             done = int(f["done"])
-            state = {k[6:]: f[k] for k in f.files if k.startswith("state.")}
+            state = runner.state_of({k: f[k] for k in f.files})
     except (OSError, KeyError, ValueError):
         return None
     if not 0 < done < total:
@@ -313,11 +316,7 @@ def _write_relaxed_start(
 
 
 def _write_npz(path: str | os.PathLike[str], **arrays: Any) -> None:
-    target = Path(path)
-    tmp = target.with_name(f".{target.name}.tmp")
-    with tmp.open("wb") as fh:
-        np.savez(fh, **arrays)
-    os.replace(tmp, target)
+    runner._atomic_write(Path(path), lambda fh: np.savez(fh, **arrays))
 
 
 def particle_simulation(
