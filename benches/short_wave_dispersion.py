@@ -40,6 +40,20 @@ def fit_frequency(t: np.ndarray, eta: np.ndarray, w0: float) -> tuple[float, flo
     return best[1], best[2], math.sqrt(best[0] / len(t))
 
 
+def kept(out: Path, wanted: dict[str, float]) -> bool:
+    """Whether ``out`` holds a finished run of exactly the ``wanted`` parameters (a folder is
+    named by spacing, support and relaxation only, so a kept run of another depth, amplitude
+    or duration is run again, not reused)."""
+    path = out / "summary.json"
+    if not path.is_file():
+        return False
+    params = json.loads(path.read_text()).get("parameters", {})
+    return all(
+        isinstance(params.get(key), (int, float)) and math.isclose(params[key], value)
+        for key, value in wanted.items()
+    )
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--cases", default="0.01:4:0.5,0.01:3:0.5,0.005:4:0.5")
@@ -59,7 +73,17 @@ def main() -> int:
     for case in args.cases.split(","):
         dx, support, relax = (float(v) for v in case.split(":"))
         out = OUT / f"L{args.wavelength:g}-dx{dx:g}-s{support:g}-rx{relax:g}"
-        if not (out / "summary.json").is_file():
+        wanted = {
+            "wavelength": args.wavelength,
+            "depth": args.depth,
+            "amplitude": args.amplitude,
+            "dx": dx,
+            "dt": dx / 10.0,
+            "t_end": args.t_end,
+            "support": support,
+            "relax_time": relax,
+        }
+        if not kept(out, wanted):
             code = cli.main(
                 [
                     "run",
