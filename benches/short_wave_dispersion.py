@@ -1,11 +1,12 @@
 """Frequency of a short, small standing wave against linear theory: a benchmark script, not
 a test.
 
-    python benches/short_wave_dispersion.py [--cases 0.01:4:0.5,0.01:3:0.5,0.005:4:0.5]
+    python benches/short_wave_dispersion.py [--cases 0.01:4:0.5,0.01:3:0.5,0.005:4:0.5:wendland_c2]
         [--wavelength 0.5] [--depth 0.25] [--amplitude 0.005] [--t-end 1.2] [--threads 1]
 
-Each case ``DX:SUPPORT:RELAX`` runs ``hpm-rs run standing-wave --preset accurate`` with that
-spacing (``dt = dx/10``), support and relaxation time on a wave of ``--wavelength`` in
+Each case ``DX:SUPPORT:RELAX[:KERNEL]`` runs ``hpm-rs run standing-wave --preset accurate``
+with that spacing (``dt = dx/10``), support, relaxation time and kernel (default
+``wendland_c2``, the preset's) on a wave of ``--wavelength`` in
 ``--depth`` of water, fits ``a cos ωt + b + c cos 2ωt`` to the centre elevation (ω by a scan
 of ±5 % around theory, a, b, c by least squares) and prints ω against ``ω² = gk tanh kh``.
 
@@ -26,6 +27,7 @@ import numpy as np
 from hpm_rs import cli
 
 OUT = Path(__file__).resolve().parent / "results" / "dispersion"
+DEFAULT_KERNEL = "wendland_c2"
 
 
 def fit_frequency(t: np.ndarray, eta: np.ndarray, w0: float) -> tuple[float, float, float]:
@@ -40,7 +42,7 @@ def fit_frequency(t: np.ndarray, eta: np.ndarray, w0: float) -> tuple[float, flo
     return best[1], best[2], math.sqrt(best[0] / len(t))
 
 
-def kept(out: Path, wanted: dict[str, float]) -> bool:
+def kept(out: Path, wanted: dict[str, float | str]) -> bool:
     """Whether ``out`` holds a finished run of exactly the ``wanted`` parameters (a folder is
     named by spacing, support and relaxation only, so a kept run of another depth, amplitude
     or duration is run again, not reused)."""
@@ -48,10 +50,14 @@ def kept(out: Path, wanted: dict[str, float]) -> bool:
     if not path.is_file():
         return False
     params = json.loads(path.read_text()).get("parameters", {})
-    return all(
-        isinstance(params.get(key), (int, float)) and math.isclose(params[key], value)
-        for key, value in wanted.items()
-    )
+
+    def same(key: str, value: float | str) -> bool:
+        have = params.get(key)
+        if isinstance(value, str) or not isinstance(have, (int, float)):
+            return have == value
+        return math.isclose(have, value)
+
+    return all(same(key, value) for key, value in wanted.items())
 
 
 def main() -> int:
@@ -69,10 +75,19 @@ def main() -> int:
         f"wavelength {args.wavelength:g} m, depth {args.depth:g} m, A {args.amplitude:g} m, "
         f"{args.t_end:g} s; linear ω = {w0:.4f} rad/s"
     )
-    print(f"{'dx':>7} {'support':>7} {'relax':>6} {'ω':>8} {'error':>8} {'a/A':>6} {'rms/A':>6}")
+    print(
+        f"{'dx':>7} {'support':>7} {'relax':>6} {'kernel':>11} {'ω':>8} {'error':>8} "
+        f"{'a/A':>6} {'rms/A':>6}"
+    )
     for case in args.cases.split(","):
-        dx, support, relax = (float(v) for v in case.split(":"))
-        out = OUT / f"L{args.wavelength:g}-dx{dx:g}-s{support:g}-rx{relax:g}"
+        fields = case.split(":")
+        if len(fields) not in (3, 4):
+            print(f"{case}: a case is DX:SUPPORT:RELAX[:KERNEL]")
+            return 2
+        dx, support, relax = (float(v) for v in fields[:3])
+        kernel = fields[3] if len(fields) == 4 else DEFAULT_KERNEL
+        name = f"L{args.wavelength:g}-dx{dx:g}-s{support:g}-rx{relax:g}"
+        out = OUT / (name if kernel == DEFAULT_KERNEL else f"{name}-{kernel}")
         wanted = {
             "wavelength": args.wavelength,
             "depth": args.depth,
@@ -82,6 +97,7 @@ def main() -> int:
             "t_end": args.t_end,
             "support": support,
             "relax_time": relax,
+            "kernel": kernel,
         }
         if not kept(out, wanted):
             code = cli.main(
@@ -97,6 +113,7 @@ def main() -> int:
                     "--preset", "accurate",
                     "--support", str(support),
                     "--relax-time", str(relax),
+                    "--kernel", kernel,
                     "--threads", str(args.threads),
                     "--quiet",
                     "--out", str(out),
@@ -109,7 +126,7 @@ def main() -> int:
         rows = np.genfromtxt(out / "timeseries.csv", delimiter=",", names=True)
         w, a, rms = fit_frequency(rows["t"], rows["eta_centre"], w0)
         print(
-            f"{dx:>7g} {support:>7g} {relax:>6g} {w:8.4f} {100 * (w / w0 - 1):+7.2f}% "
+            f"{dx:>7g} {support:>7g} {relax:>6g} {kernel:>11} {w:8.4f} {100 * (w / w0 - 1):+7.2f}% "
             f"{abs(a) / args.amplitude:6.3f} {rms / args.amplitude:6.3f}"
             f"   ({summary['particles']} particles, {summary['wall_time_s']:.0f} s)",
             flush=True,
