@@ -154,6 +154,38 @@ def test_newton_failure_raises_convergence_error_and_keeps_state() -> None:
     assert issubclass(hpm_rs.ConvergenceError, hpm_rs.SimulationError)
 
 
+def test_planar_wall_admits_a_particle_past_its_plane_but_not_at_its_first_layer() -> None:
+    # The wall's first (smeared) layer lies half a spacing below its plane at y = -1: a
+    # fluid particle that sank a little past the plane (as a relaxed fluid may) is a valid
+    # state, one at the first layer is inside the wall.
+    sim = standing_wave_simulation(spacing=0.1, dt=4e-3)
+    fluid = np.asarray(sim.kinds) == 0
+    positions = np.asarray(sim.positions)[fluid].copy()
+    lowest = int(np.argmin(positions[:, 1]))
+
+    def make(y: float) -> _core.Simulation:
+        p = positions.copy()
+        p[lowest, 1] = y
+        return _core.Simulation(
+            p,
+            np.zeros_like(p),
+            np.asarray(sim.masses)[fluid],
+            np.zeros(len(p), dtype=np.int64),
+            dt=4e-3,
+            spacing=0.1,
+            box_lo=sim.info()["box_lo"],
+            box_hi=sim.info()["box_hi"],
+            periodic=[True, False],
+            gravity=[0.0, -9.81],
+            planar_walls=[(1, -1.0, -1, 3)],
+        )
+
+    past = make(-1.0 - 0.03)
+    assert np.asarray(past.positions)[:, 1].min() == pytest.approx(-1.03)
+    with pytest.raises(ValueError, match="inside the planar wall"):
+        make(-1.0 - 0.05)
+
+
 def test_three_dimensional_standing_wave_steps() -> None:
     sim = standing_wave_simulation(dim=3, spacing=0.1, dt=4e-3, slab_layers=7)
     sim.step(5)

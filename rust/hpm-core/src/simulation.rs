@@ -653,10 +653,16 @@ impl<const D: usize> Simulation<D> {
                      ({axis}, {position}, {side}, {layers})"
                 ));
             }
+            // The wall's first layer of (smeared) particles lies half a spacing inside its
+            // plane. A fluid particle may sink a little past the plane (its density field is
+            // smooth there, and a relaxed or running fluid does so), but one at or beyond the
+            // first layer is inside the wall.
+            let first_layer = position + side as f64 * 0.5 * config.spacing;
             for (i, x) in q[..n_mobile].iter().enumerate() {
-                if (x[axis] - position) * side as f64 > 0.0 {
+                if (x[axis] - first_layer) * side as f64 >= 0.0 {
                     return invalid(format!(
-                        "fluid particle {} at {:?} lies inside the planar wall at x[{axis}] = {position}",
+                        "fluid particle {} at {:?} lies inside the planar wall at x[{axis}] = \
+                         {position} (at or beyond its first layer, x[{axis}] = {first_layer})",
                         order[i],
                         x.as_slice()
                     ));
