@@ -47,9 +47,12 @@ def kept(out: Path, wanted: dict[str, float | str]) -> bool:
     named by spacing, support and relaxation only, so a kept run of another depth, amplitude
     or duration is run again, not reused)."""
     path = out / "summary.json"
-    if not path.is_file():
+    if not path.is_file() or not (out / "timeseries.csv").is_file():
         return False
-    params = json.loads(path.read_text()).get("parameters", {})
+    summary = json.loads(path.read_text())
+    if "error" in summary:
+        return False  # a failed run's summary: run it again
+    params = summary.get("parameters", {})
 
     def same(key: str, value: float | str) -> bool:
         have = params.get(key)
