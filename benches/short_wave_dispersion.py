@@ -50,7 +50,7 @@ def kept(out: Path, wanted: dict[str, float | str]) -> bool:
     if not path.is_file() or not (out / "timeseries.csv").is_file():
         return False
     summary = json.loads(path.read_text())
-    if "error" in summary:
+    if summary.get("error"):
         return False  # a failed run's summary: run it again
     params = summary.get("parameters", {})
 
