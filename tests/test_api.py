@@ -5,6 +5,8 @@ These tests import the compiled module directly: if it is not built they fail, n
 
 from __future__ import annotations
 
+from typing import Any
+
 import hpm_rs
 import numpy as np
 import pytest
@@ -129,11 +131,14 @@ def test_bad_arrays_raise_value_error() -> None:
         _make(positions="not an array")
 
 
-def test_newton_failure_raises_convergence_error_and_keeps_state() -> None:
+def _coarse_wave(positions: np.ndarray | None = None, **options: Any) -> _core.Simulation:
+    """The coarse standing wave (dx 0.1, planar bottom wall at y = -1) rebuilt through the
+    constructor, with ``positions`` (default: the scene's) and extra ``options``."""
     sim = standing_wave_simulation(spacing=0.1, dt=4e-3)
-    sim2 = _core.Simulation(
-        sim.positions,
-        sim.velocities,
+    q = np.asarray(sim.positions) if positions is None else positions
+    return _core.Simulation(
+        q,
+        np.zeros_like(q),
         sim.masses,
         sim.kinds,
         dt=4e-3,
@@ -143,9 +148,12 @@ def test_newton_failure_raises_convergence_error_and_keeps_state() -> None:
         periodic=[True, False],
         gravity=[0.0, -9.81],
         planar_walls=[(1, -1.0, -1, 3)],
-        max_newton=1,
-        tolerance=1e-14,
+        **options,
     )
+
+
+def test_newton_failure_raises_convergence_error_and_keeps_state() -> None:
+    sim2 = _coarse_wave(max_newton=1, tolerance=1e-14)
     before = sim2.positions
     with pytest.raises(hpm_rs.ConvergenceError, match="step 0"):
         sim2.step(3)
@@ -158,27 +166,13 @@ def test_planar_wall_admits_a_particle_past_its_plane_but_not_at_its_first_layer
     # The wall's first (smeared) layer lies half a spacing below its plane at y = -1: a
     # fluid particle that sank a little past the plane (as a relaxed fluid may) is a valid
     # state, one at the first layer is inside the wall.
-    sim = standing_wave_simulation(spacing=0.1, dt=4e-3)
-    fluid = np.asarray(sim.kinds) == 0
-    positions = np.asarray(sim.positions)[fluid].copy()
+    positions = np.asarray(_coarse_wave().positions).copy()
     lowest = int(np.argmin(positions[:, 1]))
 
     def make(y: float) -> _core.Simulation:
         p = positions.copy()
         p[lowest, 1] = y
-        return _core.Simulation(
-            p,
-            np.zeros_like(p),
-            np.asarray(sim.masses)[fluid],
-            np.zeros(len(p), dtype=np.int64),
-            dt=4e-3,
-            spacing=0.1,
-            box_lo=sim.info()["box_lo"],
-            box_hi=sim.info()["box_hi"],
-            periodic=[True, False],
-            gravity=[0.0, -9.81],
-            planar_walls=[(1, -1.0, -1, 3)],
-        )
+        return _coarse_wave(p)
 
     past = make(-1.0 - 0.03)
     assert np.asarray(past.positions)[:, 1].min() == pytest.approx(-1.03)
