@@ -6,7 +6,9 @@ of radius 0.5 dx and pressure ρ(dx/2)²/(100 dt²)) on the square lattice and r
 kinetic damping (``Simulation.relax``) in stretches of ten steps, printing the largest
 speed, the kinetic energy and the Newton iterations after each. An unstable rest state
 shows as a speed that grows by a steady factor per stretch until the step fails, which
-the script reports with the error.
+the script reports with the error. ``benches/still_water.py`` measures the undamped growth
+rate of the same instability (plain steps, no core repulsion) for several kernels at once;
+this script follows one set-up through the preset's relaxation, to where it fails.
 
     python benches/relaxation_stability.py --kernel quintic --support 3 --dx 0.01
 """
