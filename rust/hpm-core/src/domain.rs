@@ -41,12 +41,20 @@ impl<const D: usize> Domain<D> {
     }
 
     /// Minimum-image form of a difference vector.
+    ///
+    /// Components within half a box length are returned as they are (the common case of
+    /// a pair inside the box, with no division or rounding call); the others are shifted
+    /// by the nearest multiple of the length. Both give the same result except for a
+    /// component of exactly half the length, which is then kept rather than flipped in
+    /// sign: the two images are equally near.
     #[inline]
     pub fn min_image(&self, mut d: Vector<D>) -> Vector<D> {
         for a in 0..D {
             if self.periodic[a] {
                 let l = self.hi[a] - self.lo[a];
-                d[a] -= l * (d[a] / l).round();
+                if d[a].abs() > 0.5 * l {
+                    d[a] -= l * (d[a] / l).round();
+                }
             }
         }
         d
@@ -90,6 +98,13 @@ mod tests {
         .unwrap();
         let m = d.min_image(Vector::<2>::new(1.9, 1.9));
         assert!((m[0] + 0.1).abs() < 1e-12 && m[1] == 1.9);
+        // The same as the nearest multiple of the length, away from exactly half of it.
+        for t in -300..=300 {
+            let x = 0.01 * t as f64 + 1e-3;
+            let m = d.min_image(Vector::<2>::new(x, x));
+            assert_eq!(m[0], x - 2.0 * (x / 2.0).round(), "x = {x}");
+            assert_eq!(m[1], x);
+        }
         let w = d.wrap(Vector::<2>::new(1.25, 5.0));
         assert!((w[0] + 0.75).abs() < 1e-12 && w[1] == 5.0);
         let w = d.wrap(Vector::<2>::new(-1e-18, 0.0));

@@ -239,8 +239,12 @@ impl<const D: usize> FluidModel<D> {
             let mut acc = 0.0;
             for &j in nl.of(i) {
                 let j = j as usize;
-                let r = self.domain.min_image(q[j] - qi).norm();
-                acc += self.mass[j] * k.value(r);
+                let r2 = self.domain.min_image(q[j] - qi).norm_squared();
+                // Skin pairs add exact zeros: skip their square root and kernel.
+                if k.beyond_sq(r2) {
+                    continue;
+                }
+                acc += self.mass[j] * k.value(r2.sqrt());
             }
             for w in &self.planar_walls {
                 acc += w.density(k, qi[w.axis]).0;
@@ -331,7 +335,8 @@ impl<const D: usize> FluidModel<D> {
             let mut acc = geom.g_self[k] * lambda[k];
             for s in nl.range(k) {
                 let i = nl.index[s] as usize;
-                if i == k || i >= nm {
+                // Skin pairs (f' = 0) add exact zeros.
+                if i == k || i >= nm || geom.dw[s] == 0.0 {
                     continue;
                 }
                 // ∂g_i/∂q_k = c_i m_k f'(r) e_ik, e_ik = −e_ki (slot s holds e_ki).
@@ -355,7 +360,7 @@ impl<const D: usize> FluidModel<D> {
             let mut acc = 0.0;
             for s in nl.range(i) {
                 let j = nl.index[s] as usize;
-                if j != i && j < nm {
+                if j != i && j < nm && geom.dw[s] != 0.0 {
                     acc += self.mass[j] * geom.dw[s] * geom.e[s].dot(&velocity[j]);
                 }
             }
@@ -495,13 +500,13 @@ pub fn assemble_newton_matrix<const D: usize>(
                     if s == u32::MAX {
                         continue;
                     }
-                    // ∂g_j/∂q_k from k's slot of the pair: e_jk = −e_kj exactly.
-                    let gjk = if j == k {
-                        geom.g_self[j]
+                    // (∂g_j/∂q_k)/m_k = c_j f'(r_jk) e_jk from k's slot of the pair, whose
+                    // unit vector is e_kj = −e_jk exactly.
+                    values[s as usize] += if j == k {
+                        gik.dot(&geom.g_self[j]) / mk
                     } else {
-                        -(geom.e[sk] * (geom.c[j] * mk * geom.dw[sk]))
+                        -gik.dot(&geom.e[sk]) * (geom.c[j] * geom.dw[sk])
                     };
-                    values[s as usize] += gik.dot(&gjk) / mk;
                 }
             }
             for (v, &j) in values.iter_mut().zip(rows) {
@@ -553,12 +558,11 @@ pub fn assemble_newton_matrix_by_merge<const D: usize>(
                     } else {
                         geom.e[si] * (geom.c[i] * mk * geom.dw[si])
                     };
-                    let gjk = if k == j {
-                        geom.g_self[j]
+                    acc += if k == j {
+                        gik.dot(&geom.g_self[j]) / mk
                     } else {
-                        geom.e[sj] * (geom.c[j] * mk * geom.dw[sj])
+                        gik.dot(&geom.e[sj]) * (geom.c[j] * geom.dw[sj])
                     };
-                    acc += gik.dot(&gjk) / mk;
                 }
                 si += 1;
                 sj += 1;

@@ -51,6 +51,9 @@ pub struct Kernel<const D: usize> {
     inv_radius: f64,
     /// Normalisation constant including the `R^{-D}` factor.
     norm: f64,
+    /// `R²(1 + 1e-12)`: a squared distance above it is outside the support even after
+    /// the rounding of `√r² / R` (see [`Kernel::beyond_sq`]).
+    beyond_sq: f64,
 }
 
 impl<const D: usize> Kernel<D> {
@@ -80,6 +83,7 @@ impl<const D: usize> Kernel<D> {
             radius,
             inv_radius: 1.0 / radius,
             norm: sigma * radius.powi(-(D as i32)),
+            beyond_sq: radius * radius * (1.0 + 1e-12),
         })
     }
 
@@ -91,6 +95,16 @@ impl<const D: usize> Kernel<D> {
     /// Support radius `R`.
     pub fn radius(&self) -> f64 {
         self.radius
+    }
+
+    /// Whether a pair at squared distance `r2` is certainly outside the support, so that
+    /// [`Kernel::value_and_derivative`] of its distance is `(0, 0)`: a test that needs no
+    /// square root, for skipping the skin pairs of the neighbour lists. Exact: with
+    /// `r2 > R²(1 + 1e-12)`, the computed `√r2 · (1/R)` exceeds 1 by far more than its
+    /// rounding error.
+    #[inline]
+    pub fn beyond_sq(&self, r2: f64) -> bool {
+        r2 > self.beyond_sq
     }
 
     /// `f(r)`.
