@@ -44,22 +44,11 @@ base = scenes.standing_wave_simulation(
     relaxed_start=start,
 )
 masses = np.asarray(base.masses)
-sc = _core.standing_wave(
-    dim=2,
-    spacing=p["dx"],
-    amplitude=p["amplitude"],
-    depth=p["depth"],
-    wavelength=p["wavelength"],
-    density=1000.0,
-    wall_layers=int(np.ceil(p["support"])),
-    slab_layers=8,
-)
-sc = {k: [float(v) for v in np.asarray(sc[k])] for k in ("box_lo", "box_hi")}
+info = base.info()  # the box of the run
 kinds = np.asarray(base.kinds)
 assert (kinds == 0).all()
 q = z["state.positions"]
 mom = z["state.momenta"]
-rho0 = z["state.rest_density"]
 for skin in skins:
     sim = _core.Simulation(
         q,
@@ -69,8 +58,8 @@ for skin in skins:
         volumes=masses / 1000.0,
         dt=p["dt"],
         spacing=p["dx"],
-        box_lo=sc["box_lo"],
-        box_hi=sc["box_hi"],
+        box_lo=list(info["box_lo"]),
+        box_hi=list(info["box_hi"]),
         periodic=[True, False],
         gravity=[0.0, -9.81],
         kernel=kernel,
