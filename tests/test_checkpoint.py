@@ -86,6 +86,30 @@ def test_resume_is_bitwise_identical_to_an_uninterrupted_run(tmp_path: Path) -> 
     assert s2["energy_error_max"] == s1["energy_error_max"]
 
 
+def test_a_checkpoint_from_before_the_skin_flag_resumes_with_the_old_skin(
+    tmp_path: Path,
+) -> None:
+    straight, split = tmp_path / "straight", tmp_path / "split"
+    base = ["run", "standing-wave", *TINY, "--skin", "0.3"]
+    assert cli.main([*base, "--t-end", "0.08", "--out", str(straight)]) == 0
+    assert cli.main([*base, "--t-end", "0.04", "--out", str(split)]) == 0
+    # Rewrite the checkpoint as a run written before ``skin`` was a parameter.
+    path = split / runner.CHECKPOINT
+    with np.load(path, allow_pickle=False) as z:
+        arrays = {k: z[k] for k in z.files}
+    meta = json.loads(str(arrays["meta"]))
+    del meta["parameters"]["skin"]
+    arrays["meta"] = np.array(json.dumps(meta))
+    np.savez(path, **arrays)
+    assert cli.main(["resume", str(split), "--t-end", "0.08", "--quiet"]) == 0
+    assert _rows(split / "timeseries.csv") == _rows(straight / "timeseries.csv")
+    # The same checkpoint does not fit the thin skin: its fingerprint differs.
+    meta["parameters"]["skin"] = 0.15
+    arrays["meta"] = np.array(json.dumps(meta))
+    np.savez(path, **arrays)
+    assert cli.main(["resume", str(split), "--t-end", "0.1", "--quiet"]) == 2
+
+
 def test_a_relaxed_run_resumes_from_its_kept_relaxed_set_bit_for_bit(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -175,6 +175,37 @@ def test_the_solve_options_reach_the_solver_and_keep_the_trajectory(
         assert flag[2:].replace("-", "_") in capsys.readouterr().err
 
 
+def test_the_skin_is_a_flag_whose_scene_default_fits_the_flow(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    base = ["run", "standing-wave", "--dx", "0.05", "--t-end", "0.04", "--quiet"]
+    runs = {}
+    for name, extra in (("default", []), ("wide", ["--skin", "0.3"])):
+        out = tmp_path / name
+        assert cli.main([*base, *extra, "--out", str(out)]) == 0
+        summary = json.loads((out / "summary.json").read_text())
+        with (out / "timeseries.csv").open(newline="") as fh:
+            rows = list(csv.DictReader(fh))
+        runs[name] = (summary, [float(r["eta_centre"]) for r in rows])
+    thin, wide = runs["default"][0], runs["wide"][0]
+    # The standing wave's particles move little per step: it defaults to the thin skin.
+    assert (thin["parameters"]["skin"], thin["info"]["skin"]) == (0.15, 0.15)
+    assert (wide["parameters"]["skin"], wide["info"]["skin"]) == (0.3, 0.3)
+    # A thinner skin rebuilds the lists at least as often.
+    assert thin["info"]["neighbor_rebuilds"] >= wide["info"]["neighbor_rebuilds"]
+    # The skin holds only pairs beyond the support: the same wave to far below a spacing.
+    diff = max(abs(a - b) for a, b in zip(runs["default"][1], runs["wide"][1], strict=True))
+    assert diff < 1e-6 * 0.05
+    # The dam break moves particles fast: it keeps the wide skin.
+    out = tmp_path / "dam"
+    dam = ["run", "dam-break", "--dx", "0.02", "--a", "0.2", "--t-end", "0.004", "--quiet"]
+    assert cli.main([*dam, "--out", str(out)]) == 0
+    assert json.loads((out / "summary.json").read_text())["info"]["skin"] == 0.3
+    code = cli.main([*base, "--skin", "0", "--out", str(tmp_path / "bad")])
+    assert code == 2
+    assert "skin" in capsys.readouterr().err
+
+
 def test_invalid_input_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     # 2 m is not a whole number of 0.03 m spacings
     code = cli.main(

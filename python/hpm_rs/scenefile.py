@@ -374,6 +374,7 @@ SOLVER_KEYS: dict[str, Check] = {
     "symbolic_reuse": count,
     "solve_precision": choice("single", "double"),
     "refactor_newton": count,
+    "skin": positive,
 }
 SOLVER_DEFAULTS = {
     "free_surface": "unilateral",
@@ -388,6 +389,7 @@ SOLVER_DEFAULTS = {
     "symbolic_reuse": 1,
     "solve_precision": "single",
     "refactor_newton": 0,
+    "skin": 0.3,
 }
 CUSTOM_TABLES = {
     "scene",

@@ -54,6 +54,7 @@ def standing_wave_simulation(
     symbolic_reuse: int = 1,
     single_precision_solves: bool = True,
     refactor_newton: int = 0,
+    skin: float = 0.3,
     relax_progress: Callable[[int, int], None] | None = None,
 ) -> _core.Simulation:
     """The paper's standing wave (Suzuki & Koshizuka, §3(1)) as a simulation.
@@ -80,7 +81,8 @@ def standing_wave_simulation(
     and the run alike.
 
     ``symbolic_reuse``, ``single_precision_solves`` and ``refactor_newton`` set the Cholesky
-    solver's costs (:class:`Simulation`), for the relaxation and the run alike.
+    solver's costs, and ``skin`` the Verlet skin (:class:`Simulation`), for the relaxation
+    and the run alike.
 
     ``relaxed_start`` names a ``.npz`` file that keeps the relaxed still-water set: if it holds
     the set for these parameters, the relaxation is skipped and the set is read from it;
@@ -137,6 +139,8 @@ def standing_wave_simulation(
             solve_options["single_precision_solves"] = False
         if refactor_newton != 0:
             solve_options["refactor_newton"] = refactor_newton
+        if skin != 0.3:
+            solve_options["skin"] = skin
         key = json.dumps(
             {
                 **solve_options,
@@ -186,6 +190,7 @@ def standing_wave_simulation(
                 symbolic_reuse=symbolic_reuse,
                 single_precision_solves=single_precision_solves,
                 refactor_newton=refactor_newton,
+                skin=skin,
             )
             _relax(still, math.ceil(relax_time / dt), relaxed_start, key, relax_progress)
             still_kinds = np.asarray(still.kinds)
@@ -229,6 +234,7 @@ def standing_wave_simulation(
         symbolic_reuse=symbolic_reuse,
         single_precision_solves=single_precision_solves,
         refactor_newton=refactor_newton,
+        skin=skin,
     )
 
 
@@ -342,6 +348,7 @@ def particle_simulation(
     symbolic_reuse: int = 1,
     single_precision_solves: bool = True,
     refactor_newton: int = 0,
+    skin: float = 0.3,
 ) -> _core.Simulation:
     """A simulation of an arbitrary :class:`~hpm_rs.geometry.ParticleSet` (the path of
     scene files and of the dam break). ``gravity`` defaults to ``(0, −9.81[, 0])``."""
@@ -374,6 +381,7 @@ def particle_simulation(
         symbolic_reuse=symbolic_reuse,
         single_precision_solves=single_precision_solves,
         refactor_newton=refactor_newton,
+        skin=skin,
     )
 
 
@@ -437,6 +445,7 @@ def dam_break_simulation(
     symbolic_reuse: int = 1,
     single_precision_solves: bool = True,
     refactor_newton: int = 0,
+    skin: float = 0.3,
 ) -> _core.Simulation:
     """The dam break of :func:`dam_break_particles` (``ceil(support)`` wall layers) under
     gravity ``−9.81 ŷ``, unilateral free surface by default."""
@@ -465,6 +474,7 @@ def dam_break_simulation(
         symbolic_reuse=symbolic_reuse,
         single_precision_solves=single_precision_solves,
         refactor_newton=refactor_newton,
+        skin=skin,
     )
 
 

@@ -72,7 +72,17 @@ FLUID_DEFAULTS: dict[str, Any] = {
     "symbolic_reuse": 1,
     "solve_precision": "single",
     "refactor_newton": 0,
+    "skin": 0.3,
 }
+
+LEGACY_SKIN = 0.3
+"""The Verlet skin of runs written before ``skin`` was a parameter (and the core's default)."""
+
+STANDING_WAVE_SKIN = 0.15
+"""The standing wave's Verlet skin, in support radii: its particles move a few hundredths of
+a spacing per step, so a thin skin costs few extra rebuilds and saves list entries in every
+pair pass (3–20 % per run; ``docs/method.md``). Fast flows (the dam break) keep 0.3, which
+allows 0.375 spacings of travel per step at support 2.5 instead of 0.19."""
 
 
 def add_fluid_arguments(
@@ -140,6 +150,13 @@ def add_fluid_arguments(
         help="keep the Cholesky factor until a step needs more Newton iterations than this "
         f"(0: refactorise after every step) ({d['refactor_newton']})",
     )
+    parser.add_argument(
+        "--skin",
+        type=float,
+        default=d["skin"],
+        help="Verlet skin of the neighbour lists, in support radii; a step may move a "
+        f"particle at most half of it ({d['skin']:g})",
+    )
 
 
 def fluid_parameters(args: argparse.Namespace) -> dict[str, Any]:
@@ -155,12 +172,14 @@ def fluid_parameters(args: argparse.Namespace) -> dict[str, Any]:
         "symbolic_reuse": args.symbolic_reuse,
         "solve_precision": args.solve_precision,
         "refactor_newton": args.refactor_newton,
+        "skin": args.skin,
     }
 
 
 def solve_options(params: dict[str, Any]) -> dict[str, Any]:
-    """The Cholesky cost settings of ``params`` as keyword arguments of the scene builders
-    (defaults for parameters written before they existed)."""
+    """The Cholesky cost settings and the Verlet skin of ``params`` as keyword arguments of
+    the scene builders (defaults for parameters written before they existed, so that their
+    checkpoints still resume: the skin of those runs was :data:`LEGACY_SKIN`)."""
     counts = {}
     for name, default in (("symbolic_reuse", 1), ("refactor_newton", 0)):
         v = params.get(name, default)
@@ -170,7 +189,10 @@ def solve_options(params: dict[str, Any]) -> dict[str, Any]:
     precision = params.get("solve_precision", "single")
     if precision not in ("single", "double"):
         raise ValueError(f"solve_precision must be 'single' or 'double', got {precision!r}")
-    return {**counts, "single_precision_solves": precision == "single"}
+    skin = params.get("skin", LEGACY_SKIN)
+    if isinstance(skin, bool) or not isinstance(skin, (int, float)) or not math.isfinite(skin):
+        raise ValueError(f"skin must be a finite number of support radii, got {skin!r}")
+    return {**counts, "single_precision_solves": precision == "single", "skin": float(skin)}
 
 
 class FluidSceneSpec(runner.SceneSpec):
@@ -202,7 +224,7 @@ class StandingWave(FluidSceneSpec):
         )
         parser.add_argument("--depth", type=float, default=1.0, help="water depth h, m (1)")
         parser.add_argument("--wavelength", type=float, default=2.0, help="wavelength λ, m (2)")
-        add_fluid_arguments(parser)
+        add_fluid_arguments(parser, {"skin": STANDING_WAVE_SKIN})
         parser.add_argument(
             "--walls",
             choices=("planar", "particles"),
