@@ -127,15 +127,23 @@ struct FactorScratch {
     local: Vec<usize>,
     /// The update product of one descendant, column-major.
     update: Vec<f64>,
+    /// Runs of one descendant's rows that land on consecutive local rows ([`Runs`]).
+    runs: Runs,
     mem: MemBuffer,
 }
 
+/// Runs `(first row index in the update, first local row, length)` of a descendant's rows
+/// whose local rows in the target block are consecutive, so that each column's update is
+/// subtracted slice by slice.
+type Runs = Vec<(usize, usize, usize)>;
+
 impl FactorScratch {
-    fn new(n: usize, max_update: usize, max_width: usize) -> Self {
+    fn new(n: usize, max_update: usize, max_width: usize, max_pattern: usize) -> Self {
         let req = cholesky_in_place_scratch::<f64>(max_width, Par::Seq, Default::default());
         Self {
             local: vec![usize::MAX; n],
             update: vec![0.0; max_update],
+            runs: Vec::with_capacity(max_pattern),
             mem: MemBuffer::new(req),
         }
     }
@@ -160,7 +168,7 @@ pub struct TreeSolve {
     /// Factorisation scratch, one per piece and one for the top (last).
     fscratch: Vec<FactorScratch>,
     /// Update products of the top, one per column block of its widest supernode.
-    top_update: Vec<Vec<f64>>,
+    top_update: Vec<(Vec<f64>, Runs)>,
     /// Assembly of each supernode's block: pairs (entry of `A`, position in `L`) of
     /// supernode `s` at `assembly[assembly_ptr[s]..assembly_ptr[s + 1]]`.
     assembly_ptr: Vec<usize>,
@@ -398,18 +406,20 @@ impl TreeSolve {
             .map(|p| {
                 let update = p.sn.clone().map(|s| update_of[s]).max().unwrap_or(0);
                 let width = p.sn.clone().map(|s| end[s] - begin[s]).max().unwrap_or(0);
-                FactorScratch::new(n, update, width)
+                FactorScratch::new(n, update, width, max_pattern)
             })
             .collect();
         let top_width = top.iter().map(|&s| end[s] - begin[s]).max().unwrap_or(0);
-        fscratch.push(FactorScratch::new(n, 0, top_width.min(NB)));
+        fscratch.push(FactorScratch::new(n, 0, top_width.min(NB), 0));
         let pieces_len = pieces.len();
         let top_rows = top
             .iter()
             .map(|&s| end[s] - begin[s] + sym.supernode(s).pattern().len())
             .max()
             .unwrap_or(0);
-        let top_update = vec![vec![0.0; top_rows * NB]; top_width.div_ceil(NB)];
+        let top_update = (0..top_width.div_ceil(NB))
+            .map(|_| (vec![0.0; top_rows * NB], Vec::with_capacity(max_pattern)))
+            .collect();
         Some(Self {
             pieces,
             top,
@@ -647,7 +657,10 @@ impl TreeSolve {
 
 /// Subtracts from columns `c0..c1` of supernode `s` (`block`: those columns of its
 /// `m`-row block, column-major) the updates of its `updaters`, whose values `head` holds
-/// from offset `base` on; `local` maps the rows of `s`'s pattern to its local rows.
+/// from offset `base` on; `local` maps the rows of `s`'s pattern to its local rows. Each
+/// updater's rows are mapped once into `runs` of consecutive local rows, and every column
+/// subtracts its update run by run (the same subtractions in the same order as entry by
+/// entry).
 #[allow(clippy::too_many_arguments)]
 fn gather_updates(
     sym: &SymbolicSupernodalCholesky<usize>,
@@ -659,6 +672,7 @@ fn gather_updates(
     block: &mut [f64],
     local: &[usize],
     buf: &mut [f64],
+    runs: &mut Runs,
 ) {
     let ptr = sym.col_ptr_for_val();
     let s_begin = sym.supernode_begin()[s];
@@ -688,13 +702,27 @@ fn gather_updates(
             1.0,
             Par::Seq,
         );
+        runs.clear();
+        for (ii, &ri) in rows.iter().enumerate() {
+            let row = if ri < s_end { ri - s_begin } else { local[ri] };
+            match runs.last_mut() {
+                Some((i0, r0, len)) if *i0 + *len == ii && *r0 + *len == row => *len += 1,
+                _ => runs.push((ii, row, 1)),
+            }
+        }
         for (jj, &cj) in rows[..mid].iter().enumerate() {
             let col = cj - cols.start;
             let target = &mut block[col * m..(col + 1) * m];
             let source = &upd[jj * nr..(jj + 1) * nr];
-            for (ii, &ri) in rows.iter().enumerate().skip(jj) {
-                let row = if ri < s_end { ri - s_begin } else { local[ri] };
-                target[row] -= source[ii];
+            // Rows from `jj` on: the first run that reaches `jj`, cut at `jj`, then the rest.
+            let first = runs.partition_point(|&(i0, _, len)| i0 + len <= jj);
+            for &(i0, r0, len) in &runs[first..] {
+                let skip = jj.saturating_sub(i0);
+                let t = &mut target[r0 + skip..r0 + len];
+                let src = &source[i0 + skip..i0 + len];
+                for (a, &b) in t.iter_mut().zip(src) {
+                    *a -= b;
+                }
             }
         }
     }
@@ -732,6 +760,7 @@ fn factor_supernode(
         ls,
         &scr.local,
         &mut scr.update,
+        &mut scr.runs,
     );
     let mut l = MatMut::from_column_major_slice_mut(ls, s_nrows, s_ncols);
     let (mut l_top, l_bot) = l.as_mut().split_at_row_mut(s_ncols);
@@ -763,7 +792,7 @@ fn factor_top_supernode(
     updaters: &[usize],
     vals: &mut [f64],
     scr: &mut FactorScratch,
-    bufs: &mut [Vec<f64>],
+    bufs: &mut [(Vec<f64>, Runs)],
 ) -> Result<(), usize> {
     use rayon::prelude::*;
     let ptr = sym.col_ptr_for_val();
@@ -782,10 +811,10 @@ fn factor_top_supernode(
     ls.par_chunks_mut(NB * m)
         .zip(bufs.par_iter_mut())
         .enumerate()
-        .for_each(|(b, (block, buf))| {
+        .for_each(|(b, (block, (buf, runs)))| {
             let c0 = s_begin + b * NB;
             let c1 = (c0 + NB).min(s_end);
-            gather_updates(sym, s, updaters, head, 0, c0..c1, block, local, buf);
+            gather_updates(sym, s, updaters, head, 0, c0..c1, block, local, buf, runs);
         });
     for &r in s_pattern {
         scr.local[r] = usize::MAX;
