@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import json
 import re
 from pathlib import Path
 
@@ -96,6 +97,19 @@ def test_custom_scene_matches_the_built_in_dam_break(tmp_path: Path) -> None:
     assert a.parameters["name"] == "my dam break"
 
 
+def test_the_skin_of_a_scene_file_reaches_the_solver(tmp_path: Path) -> None:
+    scene = tmp_path / "custom.toml"
+    scene.write_text(
+        CUSTOM_DAM_BREAK.replace(
+            'free_surface = "unilateral"', 'free_surface = "unilateral"\nskin = 0.2'
+        )
+    )
+    out = tmp_path / "custom"
+    assert cli.main(["run", str(scene), "--out", str(out), "--quiet"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["info"]["skin"] == 0.2
+
+
 def test_particle_files_csv_and_npz(tmp_path: Path) -> None:
     dx = 0.05
     g = (np.arange(4) + 0.5) * dx
@@ -159,6 +173,14 @@ BAD = [
             "[[fluid_block]]\nlo = [0.0, 0.0]\nhi = [0.2, 0.2]\n"
         ),
         "solver.kernel",
+        5,
+    ),
+    (
+        (
+            "[scene]\ndim = 2\nspacing = 0.05\n[solver]\nskin = -0.1\n"
+            "[[fluid_block]]\nlo = [0.0, 0.0]\nhi = [0.2, 0.2]\n"
+        ),
+        "solver.skin",
         5,
     ),
 ]
