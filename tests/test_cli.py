@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import json
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -134,22 +135,34 @@ def test_the_accurate_preset_sets_support_lattice_and_core_and_flags_override_it
     )
 
 
-def test_the_solve_options_reach_the_solver_and_keep_the_trajectory(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
-    base = ["run", "standing-wave", "--dx", "0.05", "--t-end", "0.04", "--quiet"]
+def _runs_by_flags(
+    tmp_path: Path, base: list[str], flags: dict[str, list[str]]
+) -> dict[str, tuple[dict[str, Any], list[float]]]:
+    """Runs ``base`` with each entry's extra flags; each run's summary and centre elevations."""
     runs = {}
-    for name, extra in (
-        ("default", []),
-        ("double", ["--symbolic-reuse", "0", "--solve-precision", "double"]),
-        ("lagged", ["--refactor-newton", "6"]),
-    ):
+    for name, extra in flags.items():
         out = tmp_path / name
         assert cli.main([*base, *extra, "--out", str(out)]) == 0
         summary = json.loads((out / "summary.json").read_text())
         with (out / "timeseries.csv").open(newline="") as fh:
             rows = list(csv.DictReader(fh))
         runs[name] = (summary, [float(r["eta_centre"]) for r in rows])
+    return runs
+
+
+def test_the_solve_options_reach_the_solver_and_keep_the_trajectory(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    base = ["run", "standing-wave", "--dx", "0.05", "--t-end", "0.04", "--quiet"]
+    runs = _runs_by_flags(
+        tmp_path,
+        base,
+        {
+            "default": [],
+            "double": ["--symbolic-reuse", "0", "--solve-precision", "double"],
+            "lagged": ["--refactor-newton", "6"],
+        },
+    )
     default, double = runs["default"][0], runs["double"][0]
     assert (default["parameters"]["symbolic_reuse"], default["parameters"]["solve_precision"]) == (
         1,
@@ -179,14 +192,7 @@ def test_the_skin_is_a_flag_whose_scene_default_fits_the_flow(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     base = ["run", "standing-wave", "--dx", "0.05", "--t-end", "0.04", "--quiet"]
-    runs = {}
-    for name, extra in (("default", []), ("wide", ["--skin", "0.3"])):
-        out = tmp_path / name
-        assert cli.main([*base, *extra, "--out", str(out)]) == 0
-        summary = json.loads((out / "summary.json").read_text())
-        with (out / "timeseries.csv").open(newline="") as fh:
-            rows = list(csv.DictReader(fh))
-        runs[name] = (summary, [float(r["eta_centre"]) for r in rows])
+    runs = _runs_by_flags(tmp_path, base, {"default": [], "wide": ["--skin", "0.3"]})
     thin, wide = runs["default"][0], runs["wide"][0]
     # The standing wave's particles move little per step: it defaults to the thin skin.
     assert (thin["parameters"]["skin"], thin["info"]["skin"]) == (0.15, 0.15)
