@@ -45,7 +45,7 @@ from typing import Any, Callable
 import numpy as np
 
 from . import geometry, runner
-from .standing_wave_scene import solve_options
+from .standing_wave_scene import FLUID_DEFAULTS, solve_options
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -389,7 +389,7 @@ SOLVER_DEFAULTS = {
     "symbolic_reuse": 1,
     "solve_precision": "single",
     "refactor_newton": 0,
-    "skin": 0.3,
+    "skin": FLUID_DEFAULTS["skin"],
 }
 CUSTOM_TABLES = {
     "scene",

@@ -24,6 +24,10 @@ __all__ = [
 ]
 
 GRAVITY = 9.81
+
+DEFAULT_SKIN = 0.3
+"""The Verlet skin of the scene builders, in support radii: the core's default, and the skin of
+runs written before it was a parameter."""
 """Magnitude of gravity, m/s², pointing along −y."""
 
 
@@ -54,7 +58,7 @@ def standing_wave_simulation(
     symbolic_reuse: int = 1,
     single_precision_solves: bool = True,
     refactor_newton: int = 0,
-    skin: float = 0.3,
+    skin: float = DEFAULT_SKIN,
     relax_progress: Callable[[int, int], None] | None = None,
 ) -> _core.Simulation:
     """The paper's standing wave (Suzuki & Koshizuka, §3(1)) as a simulation.
@@ -139,7 +143,7 @@ def standing_wave_simulation(
             solve_options["single_precision_solves"] = False
         if refactor_newton != 0:
             solve_options["refactor_newton"] = refactor_newton
-        if skin != 0.3:
+        if skin != DEFAULT_SKIN:
             solve_options["skin"] = skin
         key = json.dumps(
             {
@@ -348,7 +352,7 @@ def particle_simulation(
     symbolic_reuse: int = 1,
     single_precision_solves: bool = True,
     refactor_newton: int = 0,
-    skin: float = 0.3,
+    skin: float = DEFAULT_SKIN,
 ) -> _core.Simulation:
     """A simulation of an arbitrary :class:`~hpm_rs.geometry.ParticleSet` (the path of
     scene files and of the dam break). ``gravity`` defaults to ``(0, −9.81[, 0])``."""
@@ -445,7 +449,7 @@ def dam_break_simulation(
     symbolic_reuse: int = 1,
     single_precision_solves: bool = True,
     refactor_newton: int = 0,
-    skin: float = 0.3,
+    skin: float = DEFAULT_SKIN,
 ) -> _core.Simulation:
     """The dam break of :func:`dam_break_particles` (``ceil(support)`` wall layers) under
     gravity ``−9.81 ŷ``, unilateral free surface by default."""

@@ -72,11 +72,8 @@ FLUID_DEFAULTS: dict[str, Any] = {
     "symbolic_reuse": 1,
     "solve_precision": "single",
     "refactor_newton": 0,
-    "skin": 0.3,
+    "skin": scenes.DEFAULT_SKIN,
 }
-
-LEGACY_SKIN = 0.3
-"""The Verlet skin of runs written before ``skin`` was a parameter (and the core's default)."""
 
 STANDING_WAVE_SKIN = 0.15
 """The standing wave's Verlet skin, in support radii: its particles move a few hundredths of
@@ -179,7 +176,7 @@ def fluid_parameters(args: argparse.Namespace) -> dict[str, Any]:
 def solve_options(params: dict[str, Any]) -> dict[str, Any]:
     """The Cholesky cost settings and the Verlet skin of ``params`` as keyword arguments of
     the scene builders (defaults for parameters written before they existed, so that their
-    checkpoints still resume: the skin of those runs was :data:`LEGACY_SKIN`)."""
+    checkpoints still resume: the skin of those runs was :data:`~hpm_rs.scenes.DEFAULT_SKIN`)."""
     counts = {}
     for name, default in (("symbolic_reuse", 1), ("refactor_newton", 0)):
         v = params.get(name, default)
@@ -189,7 +186,7 @@ def solve_options(params: dict[str, Any]) -> dict[str, Any]:
     precision = params.get("solve_precision", "single")
     if precision not in ("single", "double"):
         raise ValueError(f"solve_precision must be 'single' or 'double', got {precision!r}")
-    skin = params.get("skin", LEGACY_SKIN)
+    skin = params.get("skin", scenes.DEFAULT_SKIN)
     if isinstance(skin, bool) or not isinstance(skin, (int, float)) or not math.isfinite(skin):
         raise ValueError(f"skin must be a finite number of support radii, got {skin!r}")
     return {**counts, "single_precision_solves": precision == "single", "skin": float(skin)}
