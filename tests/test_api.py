@@ -343,6 +343,40 @@ def test_core_repulsion_is_inert_while_particles_keep_their_spacing() -> None:
     np.testing.assert_array_equal(runs[0.0][1], runs[0.3][1])
 
 
+def test_a_single_precision_factor_keeps_the_trajectory_and_resumes_bit_for_bit() -> None:
+    runs = {}
+    for single in (False, True):
+        sim = standing_wave_simulation(spacing=0.05, dt=2e-3, single_precision_factor=single)
+        sim.step(20)
+        info = sim.info()
+        assert info["single_precision_factor"] is single
+        assert info["single_factor_fallbacks"] == 0
+        assert info["single_factorizations"] == (info["factorizations"] if single else 0)
+        assert info["factorizations"] > 0
+        assert sim.diagnostics()["residual_max"].max() <= 1e-10
+        runs[single] = sim
+    # Newton meets the same tolerance either way: one trajectory, far below a spacing.
+    assert np.abs(runs[True].positions - runs[False].positions).max() < 1e-6 * 0.05
+    # The counters travel with the state, and a resumed run continues bit for bit.
+    sim = runs[True]
+    state = sim.state()
+    resumed = standing_wave_simulation(spacing=0.05, dt=2e-3, single_precision_factor=True)
+    resumed.load_state(state)
+    assert resumed.info()["single_factorizations"] == sim.info()["single_factorizations"]
+    sim.step(10)
+    resumed.step(10)
+    np.testing.assert_array_equal(resumed.positions, sim.positions)
+    # A state written before these counters existed loads, with them at zero.
+    old = {k: v for k, v in state.items() if not k.startswith("single_factor")}
+    again = standing_wave_simulation(spacing=0.05, dt=2e-3, single_precision_factor=True)
+    again.load_state(old)
+    assert again.info()["single_factorizations"] == 0
+    # The precision of the factor is part of the parameters a state belongs to.
+    double = standing_wave_simulation(spacing=0.05, dt=2e-3)
+    with pytest.raises(ValueError, match="fingerprint"):
+        double.load_state(state)
+
+
 def test_solve_precision_and_symbolic_reuse_change_the_cost_not_the_trajectory() -> None:
     d = _drop(n=12)
     runs = {}

@@ -36,6 +36,11 @@ class Simulation:
     ``single_precision_solves``: run the Cholesky solves (Newton directions, projection
     preconditioner) in single precision on a rounded copy of the factor; the factorisation,
     residuals and the projection's operator stay in double precision.
+    ``single_precision_factor``: run the Cholesky factorisation itself in single precision
+    (the solves then run in single precision too); a factorisation that meets a
+    non-positive pivot in single precision is redone in double precision (counted in
+    ``info()["single_factor_fallbacks"]``). Residuals, tolerances and the projection's
+    operator stay in double precision.
     ``refactor_newton``: keep the Cholesky factor across steps until a step needs more
     Newton iterations than this (or 12 projection iterations, or the factor is 200 steps
     old); 0 refactorises at ``q^{n+1}`` after every step.
@@ -71,6 +76,7 @@ class Simulation:
         core_pressure: float = 0.0,
         symbolic_reuse: int = 1,
         single_precision_solves: bool = True,
+        single_precision_factor: bool = False,
         refactor_newton: int = 0,
     ) -> None: ...
     @property
@@ -127,8 +133,9 @@ class Simulation:
     def info(self) -> dict[str, object]:
         """Parameters and counters: dim, spacing, support, support_radius, kernel, dt,
         tolerance, free_surface, linear_solver, ordering, integrator, core_radius,
-        core_pressure, skin, symbolic_reuse, single_precision_solves, refactor_newton, threads,
-        gravity, n_particles, n_fluid, neighbor_rebuilds, factorizations, symbolic_analyses,
+        core_pressure, skin, symbolic_reuse, single_precision_solves, single_precision_factor,
+        refactor_newton, threads, gravity, n_particles, n_fluid, neighbor_rebuilds,
+        factorizations, single_factorizations, single_factor_fallbacks, symbolic_analyses,
         matrix_rows, matrix_nnz, factor_nnz, box_lo, box_hi, periodic, and slab_thickness
         (3D slabs)."""
 

@@ -45,7 +45,7 @@ from typing import Any, Callable
 import numpy as np
 
 from . import geometry, runner
-from .standing_wave_scene import FLUID_DEFAULTS, solve_options
+from .standing_wave_scene import FLUID_DEFAULTS, SOLVE_PRECISIONS, solve_options
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -372,7 +372,7 @@ SOLVER_KEYS: dict[str, Check] = {
     "core_radius": non_negative,
     "core_pressure": non_negative,
     "symbolic_reuse": count,
-    "solve_precision": choice("single", "double"),
+    "solve_precision": choice(*SOLVE_PRECISIONS),
     "refactor_newton": count,
     "skin": positive,
 }

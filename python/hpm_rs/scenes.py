@@ -57,6 +57,7 @@ def standing_wave_simulation(
     relaxed_start: str | os.PathLike[str] | None = None,
     symbolic_reuse: int = 1,
     single_precision_solves: bool = True,
+    single_precision_factor: bool = False,
     refactor_newton: int = 0,
     skin: float = DEFAULT_SKIN,
     relax_progress: Callable[[int, int], None] | None = None,
@@ -84,8 +85,8 @@ def standing_wave_simulation(
     against particle pairing (:class:`Simulation`; ``docs/method.md``), for the relaxation
     and the run alike.
 
-    ``symbolic_reuse``, ``single_precision_solves`` and ``refactor_newton`` set the Cholesky
-    solver's costs, and ``skin`` the Verlet skin (:class:`Simulation`), for the relaxation
+    ``symbolic_reuse``, ``single_precision_solves``, ``single_precision_factor`` and
+    ``refactor_newton`` set the Cholesky solver's costs, and ``skin`` the Verlet skin (:class:`Simulation`), for the relaxation
     and the run alike.
 
     ``relaxed_start`` names a ``.npz`` file that keeps the relaxed still-water set: if it holds
@@ -141,6 +142,8 @@ def standing_wave_simulation(
             solve_options["symbolic_reuse"] = symbolic_reuse
         if not single_precision_solves:
             solve_options["single_precision_solves"] = False
+        if single_precision_factor:
+            solve_options["single_precision_factor"] = True
         if refactor_newton != 0:
             solve_options["refactor_newton"] = refactor_newton
         if skin != DEFAULT_SKIN:
@@ -193,6 +196,7 @@ def standing_wave_simulation(
                 core_pressure=core_pressure,
                 symbolic_reuse=symbolic_reuse,
                 single_precision_solves=single_precision_solves,
+                single_precision_factor=single_precision_factor,
                 refactor_newton=refactor_newton,
                 skin=skin,
             )
@@ -237,6 +241,7 @@ def standing_wave_simulation(
         core_pressure=core_pressure,
         symbolic_reuse=symbolic_reuse,
         single_precision_solves=single_precision_solves,
+        single_precision_factor=single_precision_factor,
         refactor_newton=refactor_newton,
         skin=skin,
     )
@@ -351,6 +356,7 @@ def particle_simulation(
     threads: int = 0,
     symbolic_reuse: int = 1,
     single_precision_solves: bool = True,
+    single_precision_factor: bool = False,
     refactor_newton: int = 0,
     skin: float = DEFAULT_SKIN,
 ) -> _core.Simulation:
@@ -384,6 +390,7 @@ def particle_simulation(
         core_pressure=core_pressure,
         symbolic_reuse=symbolic_reuse,
         single_precision_solves=single_precision_solves,
+        single_precision_factor=single_precision_factor,
         refactor_newton=refactor_newton,
         skin=skin,
     )
@@ -448,6 +455,7 @@ def dam_break_simulation(
     wall_ratio: float = 3.0,
     symbolic_reuse: int = 1,
     single_precision_solves: bool = True,
+    single_precision_factor: bool = False,
     refactor_newton: int = 0,
     skin: float = DEFAULT_SKIN,
 ) -> _core.Simulation:
@@ -477,6 +485,7 @@ def dam_break_simulation(
         threads=threads,
         symbolic_reuse=symbolic_reuse,
         single_precision_solves=single_precision_solves,
+        single_precision_factor=single_precision_factor,
         refactor_newton=refactor_newton,
         skin=skin,
     )

@@ -75,6 +75,10 @@ FLUID_DEFAULTS: dict[str, Any] = {
     "skin": scenes.DEFAULT_SKIN,
 }
 
+SOLVE_PRECISIONS = ("double", "single", "single-factor")
+"""Values of ``solve_precision``: the precision of the Cholesky solves, and of the
+factorisation too for ``single-factor``."""
+
 STANDING_WAVE_SKIN = 0.15
 """The standing wave's Verlet skin, in support radii: its particles move a few hundredths of
 a spacing per step, so a thin skin costs few extra rebuilds and saves list entries in every
@@ -135,10 +139,12 @@ def add_fluid_arguments(
     )
     parser.add_argument(
         "--solve-precision",
-        choices=("single", "double"),
+        choices=SOLVE_PRECISIONS,
         default=d["solve_precision"],
-        help="precision of the Cholesky triangular solves; the factorisation, residuals "
-        f"and tolerances stay double ({d['solve_precision']})",
+        help="precision of the Cholesky solver: 'double', 'single' (triangular solves in "
+        "single precision on a double factor) or 'single-factor' (the factorisation too, "
+        "redone in double where a pivot fails); residuals and tolerances stay double "
+        f"({d['solve_precision']})",
     )
     parser.add_argument(
         "--refactor-newton",
@@ -184,12 +190,20 @@ def solve_options(params: dict[str, Any]) -> dict[str, Any]:
             raise ValueError(f"{name} must be a non-negative whole number, got {v!r}")
         counts[name] = v
     precision = params.get("solve_precision", "single")
-    if precision not in ("single", "double"):
-        raise ValueError(f"solve_precision must be 'single' or 'double', got {precision!r}")
+    if precision not in SOLVE_PRECISIONS:
+        raise ValueError(
+            f"solve_precision must be one of {', '.join(map(repr, SOLVE_PRECISIONS))}, "
+            f"got {precision!r}"
+        )
     skin = params.get("skin", scenes.DEFAULT_SKIN)
     if isinstance(skin, bool) or not isinstance(skin, (int, float)) or not math.isfinite(skin):
         raise ValueError(f"skin must be a finite number of support radii, got {skin!r}")
-    return {**counts, "single_precision_solves": precision == "single", "skin": float(skin)}
+    return {
+        **counts,
+        "single_precision_solves": precision != "double",
+        "single_precision_factor": precision == "single-factor",
+        "skin": float(skin),
+    }
 
 
 class FluidSceneSpec(runner.SceneSpec):

@@ -40,6 +40,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     if let Ok(v) = std::env::var("HPM_SINGLE_SOLVES") {
         cfg.single_precision_solves = v == "1";
     }
+    if let Ok(v) = std::env::var("HPM_SINGLE_FACTOR") {
+        cfg.single_precision_factor = v == "1";
+    }
     if let Ok(v) = std::env::var("HPM_SYMBOLIC_REUSE") {
         cfg.symbolic_reuse = v.parse()?;
     }
@@ -109,9 +112,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let newton: u64 = h.iter().map(|d| d.newton_iterations as u64).sum();
     let solver: u64 = h.iter().map(|d| d.solver_iterations as u64).sum();
     println!(
-        "wall {:.2}s factorizations {} analyses {} newton {} solver {} timers {:?}",
+        "wall {:.2}s factorizations {} (single fallbacks {}) analyses {} newton {} solver {} timers {:?}",
         t0.elapsed().as_secs_f64(),
         sim.factorizations(),
+        sim.single_factor_fallbacks(),
         sim.symbolic_analyses(),
         newton,
         solver,

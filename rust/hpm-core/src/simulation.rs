@@ -116,6 +116,11 @@ pub struct Config<const D: usize> {
     /// precision on a rounded copy of the factor. The factorisation, the residuals and the
     /// projection's operator stay in double precision.
     pub single_precision_solves: bool,
+    /// Run the tree-parallel Cholesky factorisation itself in single precision (the solves
+    /// then run in single precision too). A factorisation that meets a non-positive pivot
+    /// in single precision is redone in double precision. The residuals and the
+    /// projection's operator stay in double precision.
+    pub single_precision_factor: bool,
     /// Worker threads (0: all cores).
     pub threads: usize,
     pub integrator: Integrator,
@@ -154,6 +159,7 @@ impl<const D: usize> Config<D> {
             refactor_max_age: 200,
             symbolic_reuse: 1,
             single_precision_solves: true,
+            single_precision_factor: false,
             integrator: Integrator::Rattle,
             anderson: 4,
             exact_newton_after: 10,
@@ -392,6 +398,10 @@ pub struct Checkpoint<const D: usize> {
     pub list_positions: Vec<Vector<D>>,
     pub rebuilds: u64,
     pub factorizations: u64,
+    /// Of those, the ones made in single precision, and the single-precision ones that
+    /// failed and were redone in double precision.
+    pub single_factorizations: u64,
+    pub single_factor_fallbacks: u64,
     pub symbolic_analyses: u64,
     pub refactor_due: bool,
     pub factor: Option<FactorCheckpoint<D>>,
@@ -450,6 +460,10 @@ pub struct Simulation<const D: usize> {
     timers: PhaseTimers,
     rebuilds: u64,
     factorizations: u64,
+    /// Factorisations made in single precision, and single-precision ones that failed and
+    /// were redone in double precision.
+    single_factorizations: u64,
+    single_factor_fallbacks: u64,
     symbolic_analyses: u64,
 }
 
@@ -734,6 +748,8 @@ impl<const D: usize> Simulation<D> {
             timers: PhaseTimers::default(),
             rebuilds: 0,
             factorizations: 0,
+            single_factorizations: 0,
+            single_factor_fallbacks: 0,
             symbolic_analyses: 0,
         };
         sim.stage_dt = sim.config.dt;
@@ -969,6 +985,7 @@ impl<const D: usize> Simulation<D> {
                 }
             })?;
         chol.set_single_precision_solves(self.config.single_precision_solves);
+        chol.set_single_precision_factor(self.config.single_precision_factor);
         self.timers.symbolic_analysis += t0.elapsed().as_secs_f64();
         self.symbolic_analyses += 1;
         Ok((Box::new(chol), matrix))
@@ -989,8 +1006,13 @@ impl<const D: usize> Simulation<D> {
             assemble_newton_matrix(&self.model, &self.nl, geom, &self.dynamics.active, matrix)
         });
         let t0 = Instant::now();
+        let fallbacks = chol.single_factor_fallbacks();
         let res = chol.factor(matrix);
         self.timers.factorization += t0.elapsed().as_secs_f64();
+        self.single_factor_fallbacks += (chol.single_factor_fallbacks() - fallbacks) as u64;
+        if res.is_ok() && chol.factored_in_single_precision() {
+            self.single_factorizations += 1;
+        }
         res.map_err(|reason| HpmError::LinearSolver {
             step: self.step + 1,
             reason,
@@ -1777,9 +1799,12 @@ impl<const D: usize> Simulation<D> {
     pub fn fingerprint(&self) -> u64 {
         let mut config = self.config.clone();
         config.threads = 0;
+        // Fields added after checkpoints were first written enter only off their defaults,
+        // so that those checkpoints still resume.
+        let config = format!("{config:?}").replace(", single_precision_factor: false", "");
         let m = &self.model;
         let text = format!(
-            "{D}|{}|{:?}|{:?}|{:?}|{:?}|{:?}|{:?}|{:?}|{:?}",
+            "{D}|{}|{}|{:?}|{:?}|{:?}|{:?}|{:?}|{:?}|{:?}",
             m.n_mobile,
             config,
             m.domain,
@@ -1829,6 +1854,8 @@ impl<const D: usize> Simulation<D> {
             list_positions: self.q_at_build.clone(),
             rebuilds: self.rebuilds,
             factorizations: self.factorizations,
+            single_factorizations: self.single_factorizations,
+            single_factor_fallbacks: self.single_factor_fallbacks,
             symbolic_analyses: self.symbolic_analyses,
             refactor_due: self.refactor_due,
             factor,
@@ -1937,6 +1964,8 @@ impl<const D: usize> Simulation<D> {
         self.time = c.time;
         self.stage_dt = self.config.dt;
         self.factorizations = c.factorizations;
+        self.single_factorizations = c.single_factorizations;
+        self.single_factor_fallbacks = c.single_factor_fallbacks;
         self.symbolic_analyses = c.symbolic_analyses;
         self.refactor_due = c.refactor_due;
         self.history.clear();
@@ -1994,6 +2023,17 @@ impl<const D: usize> Simulation<D> {
     }
 
     /// Number of numeric factorisations so far.
+    /// Factorisations made in single precision (`Config::single_precision_factor`).
+    pub fn single_factorizations(&self) -> u64 {
+        self.single_factorizations
+    }
+
+    /// Single-precision factorisations that met a non-positive pivot and were redone in
+    /// double precision.
+    pub fn single_factor_fallbacks(&self) -> u64 {
+        self.single_factor_fallbacks
+    }
+
     pub fn factorizations(&self) -> u64 {
         self.factorizations
     }

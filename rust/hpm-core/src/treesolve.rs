@@ -36,8 +36,9 @@ struct Piece {
     cols: std::ops::Range<usize>,
 }
 
-/// The precisions the solves run in: `f64`, or `f32` on a rounded copy of the factor
-/// (half the memory traffic of these bandwidth-bound sweeps).
+/// The precisions the factorisation and the solves run in: `f64`, or `f32` (half the
+/// memory traffic of the bandwidth-bound solves, and twice the SIMD width of the dense
+/// block products of the factorisation).
 pub trait SolveScalar:
     faer::traits::ComplexField
     + Copy
@@ -54,6 +55,9 @@ pub trait SolveScalar:
     /// The solve scratch of `t` in this precision.
     #[doc(hidden)]
     fn scratch(t: &mut TreeSolve) -> &mut SolveScratch<Self>;
+    /// The update-product buffer of `b` in this precision.
+    #[doc(hidden)]
+    fn update_buf(b: &mut UpdateBuf) -> &mut [Self];
 }
 
 impl SolveScalar for f64 {
@@ -67,6 +71,9 @@ impl SolveScalar for f64 {
     }
     fn scratch(t: &mut TreeSolve) -> &mut SolveScratch<Self> {
         &mut t.s64
+    }
+    fn update_buf(b: &mut UpdateBuf) -> &mut [Self] {
+        &mut b.f64
     }
 }
 
@@ -82,6 +89,30 @@ impl SolveScalar for f32 {
     fn scratch(t: &mut TreeSolve) -> &mut SolveScratch<Self> {
         let s64 = &t.s64;
         t.s32.get_or_insert_with(|| SolveScratch::sized_like(s64))
+    }
+    fn update_buf(b: &mut UpdateBuf) -> &mut [Self] {
+        // Made on the first single-precision factorisation, the size of the f64 buffer.
+        if b.f32.len() != b.f64.len() {
+            b.f32 = vec![0.0; b.f64.len()];
+        }
+        &mut b.f32
+    }
+}
+
+/// The update product of one descendant (column-major), in either precision.
+#[derive(Default)]
+pub struct UpdateBuf {
+    f64: Vec<f64>,
+    /// Made on first use, the size of `f64`.
+    f32: Vec<f32>,
+}
+
+impl UpdateBuf {
+    fn new(len: usize) -> Self {
+        Self {
+            f64: vec![0.0; len],
+            f32: Vec::new(),
+        }
     }
 }
 
@@ -125,8 +156,8 @@ impl<T: SolveScalar> SolveScratch<T> {
 struct FactorScratch {
     /// Row (in the factor's numbering) → local row of the current supernode's block.
     local: Vec<usize>,
-    /// The update product of one descendant, column-major.
-    update: Vec<f64>,
+    /// The update product of one descendant.
+    update: UpdateBuf,
     /// Runs of one descendant's rows that land on consecutive local rows ([`Runs`]).
     runs: Runs,
     mem: MemBuffer,
@@ -139,10 +170,12 @@ type Runs = Vec<(usize, usize, usize)>;
 
 impl FactorScratch {
     fn new(n: usize, max_update: usize, max_width: usize, max_pattern: usize) -> Self {
-        let req = cholesky_in_place_scratch::<f64>(max_width, Par::Seq, Default::default());
+        let req = cholesky_in_place_scratch::<f64>(max_width, Par::Seq, Default::default()).or(
+            cholesky_in_place_scratch::<f32>(max_width, Par::Seq, Default::default()),
+        );
         Self {
             local: vec![usize::MAX; n],
-            update: vec![0.0; max_update],
+            update: UpdateBuf::new(max_update),
             runs: Vec::with_capacity(max_pattern),
             mem: MemBuffer::new(req),
         }
@@ -168,7 +201,7 @@ pub struct TreeSolve {
     /// Factorisation scratch, one per piece and one for the top (last).
     fscratch: Vec<FactorScratch>,
     /// Update products of the top, one per column block of its widest supernode.
-    top_update: Vec<(Vec<f64>, Runs)>,
+    top_update: Vec<(UpdateBuf, Runs)>,
     /// Assembly of each supernode's block: pairs (entry of `A`, position in `L`) of
     /// supernode `s` at `assembly[assembly_ptr[s]..assembly_ptr[s + 1]]`.
     assembly_ptr: Vec<usize>,
@@ -418,7 +451,12 @@ impl TreeSolve {
             .max()
             .unwrap_or(0);
         let top_update = (0..top_width.div_ceil(NB))
-            .map(|_| (vec![0.0; top_rows * NB], Vec::with_capacity(max_pattern)))
+            .map(|_| {
+                (
+                    UpdateBuf::new(top_rows * NB),
+                    Vec::with_capacity(max_pattern),
+                )
+            })
             .collect();
         Some(Self {
             pieces,
@@ -481,22 +519,22 @@ impl TreeSolve {
     /// Numeric factorisation of the matrix with stored entries `a` (the pattern given to
     /// [`TreeSolve::set_assembly`]) into `values`. Fails with the column (in the factor's
     /// numbering) of a non-positive pivot.
-    pub fn factor(
+    pub fn factor<T: SolveScalar>(
         &mut self,
         sym: &SymbolicSupernodalCholesky<usize>,
         a: &[f64],
-        values: &mut [f64],
+        values: &mut [T],
     ) -> Result<(), usize> {
         let ptr = sym.col_ptr_for_val();
         let (ups_ptr, ups) = (&self.updaters_ptr, &self.updaters);
         let updaters = |s: usize| &ups[ups_ptr[s]..ups_ptr[s + 1]];
         let (asm_ptr, asm) = (&self.assembly_ptr, &self.assembly);
-        let assemble = |s: usize, vals: &mut [f64], base: usize| {
+        let assemble = |s: usize, vals: &mut [T], base: usize| {
             vals[ptr[s] - base..ptr[s + 1] - base]
                 .iter_mut()
-                .for_each(|v| *v = 0.0);
+                .for_each(|v| *v = T::default());
             for &(k, t) in &asm[asm_ptr[s]..asm_ptr[s + 1]] {
-                vals[t - base] += a[k];
+                vals[t - base] += T::from_f64(a[k]);
             }
         };
         let np = self.pieces.len();
@@ -662,16 +700,16 @@ impl TreeSolve {
 /// subtracts its update run by run (the same subtractions in the same order as entry by
 /// entry).
 #[allow(clippy::too_many_arguments)]
-fn gather_updates(
+fn gather_updates<T: SolveScalar>(
     sym: &SymbolicSupernodalCholesky<usize>,
     s: usize,
     updaters: &[usize],
-    head: &[f64],
+    head: &[T],
     base: usize,
     cols: std::ops::Range<usize>,
-    block: &mut [f64],
+    block: &mut [T],
     local: &[usize],
-    buf: &mut [f64],
+    buf: &mut [T],
     runs: &mut Runs,
 ) {
     let ptr = sym.col_ptr_for_val();
@@ -699,7 +737,7 @@ fn gather_updates(
             Accum::Replace,
             below,
             middle.transpose(),
-            1.0,
+            T::ONE,
             Par::Seq,
         );
         runs.clear();
@@ -731,11 +769,11 @@ fn gather_updates(
 /// Left-looking step of supernode `s` on `vals`, which holds the factor's values from
 /// offset `base` on (`s`'s block and those of all its updaters): gathers the updates, then
 /// factors the diagonal block and solves the panel below it.
-fn factor_supernode(
+fn factor_supernode<T: SolveScalar>(
     sym: &SymbolicSupernodalCholesky<usize>,
     s: usize,
     updaters: &[usize],
-    vals: &mut [f64],
+    vals: &mut [T],
     base: usize,
     scr: &mut FactorScratch,
 ) -> Result<(), usize> {
@@ -759,7 +797,7 @@ fn factor_supernode(
         s_begin..s_end,
         ls,
         &scr.local,
-        &mut scr.update,
+        T::update_buf(&mut scr.update),
         &mut scr.runs,
     );
     let mut l = MatMut::from_column_major_slice_mut(ls, s_nrows, s_ncols);
@@ -786,13 +824,13 @@ fn factor_supernode(
 /// gathered by column blocks of `NB` (each block takes its updates in the same order), and
 /// the diagonal block and panel are factored by a blocked right-looking Cholesky whose
 /// panel solves and trailing updates run by fixed row chunks and column blocks.
-fn factor_top_supernode(
+fn factor_top_supernode<T: SolveScalar>(
     sym: &SymbolicSupernodalCholesky<usize>,
     s: usize,
     updaters: &[usize],
-    vals: &mut [f64],
+    vals: &mut [T],
     scr: &mut FactorScratch,
-    bufs: &mut [(Vec<f64>, Runs)],
+    bufs: &mut [(UpdateBuf, Runs)],
 ) -> Result<(), usize> {
     use rayon::prelude::*;
     let ptr = sym.col_ptr_for_val();
@@ -805,7 +843,7 @@ fn factor_top_supernode(
         scr.local[r] = w + k;
     }
     let (head, tail) = vals.split_at_mut(ptr[s]);
-    let head: &[f64] = head;
+    let head: &[T] = head;
     let ls = &mut tail[..ptr[s + 1] - ptr[s]];
     let local = &scr.local;
     ls.par_chunks_mut(NB * m)
@@ -814,6 +852,7 @@ fn factor_top_supernode(
         .for_each(|(b, (block, (buf, runs)))| {
             let c0 = s_begin + b * NB;
             let c1 = (c0 + NB).min(s_end);
+            let buf = T::update_buf(buf);
             gather_updates(sym, s, updaters, head, 0, c0..c1, block, local, buf, runs);
         });
     for &r in s_pattern {
@@ -869,7 +908,7 @@ fn factor_top_supernode(
                     BlockStructure::Rectangular,
                     src_top.transpose(),
                     BlockStructure::Rectangular,
-                    -1.0,
+                    T::MINUS_ONE,
                     Par::Seq,
                 );
                 matmul(
@@ -877,7 +916,7 @@ fn factor_top_supernode(
                     Accum::Add,
                     src_bot,
                     src_top.transpose(),
-                    -1.0,
+                    T::MINUS_ONE,
                     Par::Seq,
                 );
             });
@@ -1045,7 +1084,7 @@ mod tests {
         let mut chol = Cholesky::analyse(&a, Par::Seq, Some(&order)).unwrap();
         assert!(chol.solve_pieces() >= 4, "{} pieces", chol.solve_pieces());
         chol.factor_sequential(&a).unwrap();
-        let reference = chol.factor_values().to_vec();
+        let reference = chol.factor_values().unwrap().to_vec();
         let mut factors = Vec::new();
         for threads in [1, 2, 3] {
             let pool = rayon::ThreadPoolBuilder::new()
@@ -1053,7 +1092,7 @@ mod tests {
                 .build()
                 .unwrap();
             pool.install(|| chol.factor(&a)).unwrap();
-            factors.push(chol.factor_values().to_vec());
+            factors.push(chol.factor_values().unwrap().to_vec());
         }
         assert!(
             factors[0] == factors[1] && factors[1] == factors[2],
@@ -1175,6 +1214,111 @@ mod tests {
         assert!(
             diff <= 1e-12 * scale,
             "double-precision solve off by {diff}"
+        );
+    }
+
+    #[test]
+    fn single_precision_factor_is_close_and_does_not_depend_on_the_thread_count() {
+        let (a, pts) = wide_grid(60);
+        let order = nested_dissection(a.n, &a.col_ptr, &a.row_idx, &pts, DEFAULT_LEAF);
+        let mut chol = Cholesky::analyse(&a, Par::Seq, Some(&order)).unwrap();
+        chol.factor_sequential(&a).unwrap();
+        let reference = chol.factor_values().unwrap().to_vec();
+        let b: Vec<f64> = (0..a.n)
+            .map(|i| ((i * 53 % 97) as f64 / 48.0) - 1.0)
+            .collect();
+        let mut x_ref = b.clone();
+        chol.solve_in_place_sequential(&mut x_ref);
+        chol.set_single_precision_factor(true);
+        let mut factors = Vec::new();
+        for threads in [1, 2, 3] {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| chol.factor(&a)).unwrap();
+            assert!(chol.factor_values().is_none(), "no double factor was made");
+            factors.push(chol.factor_values_single().unwrap().to_vec());
+        }
+        assert!(
+            factors[0] == factors[1] && factors[1] == factors[2],
+            "thread-count dependence"
+        );
+        assert_eq!(chol.single_factor_fallbacks(), 0);
+        assert!(chol.solves_in_single_precision());
+        // Compared on the factor's entries: the strictly upper triangles of the supernodes'
+        // diagonal blocks are workspace that the solves never read.
+        let upper = chol.diagonal_block_upper_mask();
+        let entries = |v: &[f64]| -> Vec<f64> {
+            v.iter()
+                .zip(&upper)
+                .map(|(&x, &u)| if u { 0.0 } else { x })
+                .collect()
+        };
+        let reference = entries(&reference);
+        let widened: Vec<f64> = factors[0].iter().map(|&v| v as f64).collect();
+        let widened = entries(&widened);
+        let (diff, scale) = max_diff(&widened, &reference);
+        println!(
+            "single-precision factor off by {:.2e} of its scale",
+            diff / scale
+        );
+        // Single precision's rounding (2^-24 ≈ 6e-8) grown by the elimination of this
+        // well-conditioned matrix, and not exact.
+        assert!(diff <= 1e-5 * scale, "off by {diff} (scale {scale})");
+        assert!(diff > 1e-12 * scale, "no rounding at all: {diff}");
+        let x = solve_on_threads(&mut chol, &b);
+        let (diff, scale) = max_diff(&x, &x_ref);
+        assert!(diff <= 1e-5 * scale, "solve off by {diff} (scale {scale})");
+        assert!(diff > 1e-12 * scale, "no rounding at all: {diff}");
+    }
+
+    #[test]
+    fn a_failed_single_precision_factor_is_redone_and_solved_in_double_precision() {
+        // The wide grid with two neighbouring unknowns p, q cut off from the others and
+        // coupled by the block [[1, 1 − 1e-9], [1 − 1e-9, 1]]: positive definite (its small
+        // eigenvalue is 1e-9), but rounded to single precision it is [[1, 1], [1, 1]], and
+        // the second of the two pivots is exactly zero in any elimination order.
+        let (mut a, pts) = wide_grid(60);
+        let (p, q) = (a.n / 2, a.n / 2 + 1);
+        for c in 0..a.n {
+            for k in a.col_ptr[c]..a.col_ptr[c + 1] {
+                let r = a.row_idx[k];
+                if r != c && (r == p || r == q || c == p || c == q) {
+                    a.values[k] = if (r, c) == (q, p) { 1.0 - 1e-9 } else { 0.0 };
+                }
+            }
+        }
+        // The other rows lose their couplings to p and q: keep them diagonally dominant.
+        for c in 0..a.n {
+            if c != p && c != q {
+                a.values[a.diag[c]] += 2.0;
+            }
+        }
+        a.values[a.diag[p]] = 1.0;
+        a.values[a.diag[q]] = 1.0;
+        let order = nested_dissection(a.n, &a.col_ptr, &a.row_idx, &pts, DEFAULT_LEAF);
+        let mut chol = Cholesky::analyse(&a, Par::Seq, Some(&order)).unwrap();
+        chol.factor_sequential(&a).unwrap();
+        let reference = chol.factor_values().unwrap().to_vec();
+        chol.set_single_precision_factor(true);
+        chol.factor(&a).unwrap();
+        assert_eq!(chol.single_factor_fallbacks(), 1);
+        let (diff, scale) = max_diff(chol.factor_values().unwrap(), &reference);
+        assert!(
+            diff <= 1e-13 * scale,
+            "factor off by {diff} (scale {scale})"
+        );
+        assert!(!chol.solves_in_single_precision());
+        // The solve sees the small eigenvalue: b = e_p gives x_p − x_q = 1e9·(1 − ...) / 2.
+        let mut x = vec![0.0; a.n];
+        x[p] = 1.0;
+        chol.solve_in_place(&mut x);
+        let exact = 1.0 / (1.0 - (1.0 - 1e-9f64).powi(2));
+        assert!(
+            (x[p] - exact).abs() <= 1e-6 * exact,
+            "x_p = {} against {exact}",
+            x[p]
         );
     }
 }

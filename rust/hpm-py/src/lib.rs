@@ -212,6 +212,7 @@ fn build<const D: usize>(
     cfg.core_pressure = config.core_pressure;
     cfg.symbolic_reuse = config.symbolic_reuse;
     cfg.single_precision_solves = config.single_precision_solves;
+    cfg.single_precision_factor = config.single_precision_factor;
     cfg.refactor_newton = config.refactor_newton;
     let input = ParticleInput {
         positions: q,
@@ -241,6 +242,7 @@ struct ConfigArgs {
     core_pressure: f64,
     symbolic_reuse: u64,
     single_precision_solves: bool,
+    single_precision_factor: bool,
     refactor_newton: u32,
 }
 
@@ -306,6 +308,8 @@ fn state_dict<'py, const D: usize>(
     d.set_item("list_positions", vec2d(py, &c.list_positions)?)?;
     d.set_item("rebuilds", c.rebuilds)?;
     d.set_item("factorizations", c.factorizations)?;
+    d.set_item("single_factorizations", c.single_factorizations)?;
+    d.set_item("single_factor_fallbacks", c.single_factor_fallbacks)?;
     d.set_item("symbolic_analyses", c.symbolic_analyses)?;
     d.set_item("refactor_due", c.refactor_due)?;
     if let Some(f) = &c.factor {
@@ -342,6 +346,15 @@ fn state_scalar<'py, T: for<'a> FromPyObject<'a, 'py>>(
         .map_err(|e| {
             PyValueError::new_err(format!("checkpoint entry '{key}' is not a {conv}: {e}"))
         })
+}
+
+/// A counter of the checkpoint, 0 where the entry is absent.
+fn optional_count(state: &Bound<'_, PyAny>, key: &str) -> PyResult<u64> {
+    if has_item(state, key) {
+        state_scalar(state, key, "int")
+    } else {
+        Ok(0)
+    }
 }
 
 fn state_rows<const D: usize>(state: &Bound<'_, PyAny>, key: &str) -> PyResult<Vec<Vector<D>>> {
@@ -407,6 +420,9 @@ fn checkpoint_from<const D: usize>(state: &Bound<'_, PyAny>) -> PyResult<hpm_cor
         list_positions: state_rows(state, "list_positions")?,
         rebuilds: state_scalar(state, "rebuilds", "int")?,
         factorizations: state_scalar(state, "factorizations", "int")?,
+        // (Absent from checkpoints written before single-precision factorisations.)
+        single_factorizations: optional_count(state, "single_factorizations")?,
+        single_factor_fallbacks: optional_count(state, "single_factor_fallbacks")?,
         symbolic_analyses: state_scalar(state, "symbolic_analyses", "int")?,
         refactor_due: state_scalar(state, "refactor_due", "bool")?,
         factor,
@@ -423,7 +439,8 @@ impl Simulation {
         rest_density=None, linear_solver="cholesky".to_string(), skin=0.3, threads=0,
         volumes=None, planar_walls=None, integrator="rattle".to_string(),
         ordering="nested-dissection".to_string(), core_radius=0.0, core_pressure=0.0,
-        symbolic_reuse=1, single_precision_solves=true, refactor_newton=0
+        symbolic_reuse=1, single_precision_solves=true, single_precision_factor=false,
+        refactor_newton=0
     ))]
     #[allow(clippy::too_many_arguments)]
     fn new(
@@ -455,6 +472,7 @@ impl Simulation {
         core_pressure: f64,
         symbolic_reuse: u64,
         single_precision_solves: bool,
+        single_precision_factor: bool,
         refactor_newton: u32,
     ) -> PyResult<Self> {
         let positions: PyArrayLike2<'_, f64, AllowTypeChange> =
@@ -516,6 +534,7 @@ impl Simulation {
             core_pressure,
             symbolic_reuse,
             single_precision_solves,
+            single_precision_factor,
             refactor_newton,
         };
         let walls = planar_walls.unwrap_or_default();
@@ -750,6 +769,7 @@ impl Simulation {
             d.set_item("skin", c.skin)?;
             d.set_item("symbolic_reuse", c.symbolic_reuse)?;
             d.set_item("single_precision_solves", c.single_precision_solves)?;
+            d.set_item("single_precision_factor", c.single_precision_factor)?;
             d.set_item("refactor_newton", c.refactor_newton)?;
             d.set_item("threads", c.threads)?;
             d.set_item("gravity", c.gravity.as_slice().to_vec())?;
@@ -757,6 +777,8 @@ impl Simulation {
             d.set_item("n_fluid", s.n_fluid())?;
             d.set_item("neighbor_rebuilds", s.rebuilds())?;
             d.set_item("factorizations", s.factorizations())?;
+            d.set_item("single_factorizations", s.single_factorizations())?;
+            d.set_item("single_factor_fallbacks", s.single_factor_fallbacks())?;
             d.set_item("symbolic_analyses", s.symbolic_analyses())?;
             let (rows, nnz, lnnz) = s.matrix_stats();
             d.set_item("matrix_rows", rows)?;
