@@ -377,6 +377,24 @@ def test_a_single_precision_factor_keeps_the_trajectory_and_resumes_bit_for_bit(
         double.load_state(state)
 
 
+def test_states_kept_before_the_single_precision_factor_keep_their_fingerprint() -> None:
+    # The still water of the accurate preset at dx 0.01 (support 4, core 250 Pa, skin 0.3)
+    # as its relaxation is built. 9808249457113227024 is the fingerprint of the state that
+    # commit 54f67fb's relaxation of it kept: a configuration field added since must not
+    # change the fingerprint while it is off, or kept states and checkpoints stop resuming.
+    still = standing_wave_simulation(
+        spacing=0.01,
+        dt=1e-3,
+        amplitude=0.0,
+        support=4.0,
+        threads=1,
+        core_radius=0.5,
+        core_pressure=250.0,
+        skin=0.3,
+    )
+    assert int(still.state()["fingerprint"]) == 9808249457113227024
+
+
 def test_solve_precision_and_symbolic_reuse_change_the_cost_not_the_trajectory() -> None:
     d = _drop(n=12)
     runs = {}
