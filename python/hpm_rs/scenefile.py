@@ -387,7 +387,7 @@ SOLVER_DEFAULTS = {
     "core_radius": 0.0,
     "core_pressure": 0.0,
     "symbolic_reuse": 1,
-    "solve_precision": "single",
+    "solve_precision": FLUID_DEFAULTS["solve_precision"],
     "refactor_newton": 0,
     "skin": FLUID_DEFAULTS["skin"],
 }
