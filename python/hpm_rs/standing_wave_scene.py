@@ -70,7 +70,7 @@ FLUID_DEFAULTS: dict[str, Any] = {
     "integrator": "rattle",
     "tolerance": 1e-10,
     "symbolic_reuse": 1,
-    "solve_precision": "single-factor",
+    "solve_precision": "single",
     "refactor_newton": 0,
     "skin": scenes.DEFAULT_SKIN,
 }
