@@ -135,7 +135,9 @@ class Simulation:
         tolerance, free_surface, linear_solver, ordering, integrator, core_radius,
         core_pressure, skin, symbolic_reuse, single_precision_solves, single_precision_factor,
         refactor_newton, threads, gravity, n_particles, n_fluid, neighbor_rebuilds,
-        factorizations, single_factorizations, single_factor_fallbacks, symbolic_analyses,
+        factorizations, single_factorizations, single_factor_fallbacks, double_factor_retries
+        (steps redone with a double-precision factor after a Newton failure with a
+        single-precision one, since built or loaded), symbolic_analyses,
         matrix_rows, matrix_nnz, factor_nnz, box_lo, box_hi, periodic, and slab_thickness
         (3D slabs)."""
 

@@ -464,6 +464,10 @@ pub struct Simulation<const D: usize> {
     /// were redone in double precision.
     single_factorizations: u64,
     single_factor_fallbacks: u64,
+    /// Steps whose Newton iteration failed with a single-precision factor and were redone
+    /// with a double-precision one; and whether the current step is such a retry.
+    double_factor_retries: u64,
+    double_factor_for_step: bool,
     symbolic_analyses: u64,
 }
 
@@ -750,6 +754,8 @@ impl<const D: usize> Simulation<D> {
             factorizations: 0,
             single_factorizations: 0,
             single_factor_fallbacks: 0,
+            double_factor_retries: 0,
+            double_factor_for_step: false,
             symbolic_analyses: 0,
         };
         sim.stage_dt = sim.config.dt;
@@ -1006,6 +1012,9 @@ impl<const D: usize> Simulation<D> {
             assemble_newton_matrix(&self.model, &self.nl, geom, &self.dynamics.active, matrix)
         });
         let t0 = Instant::now();
+        chol.set_single_precision_factor(
+            self.config.single_precision_factor && !self.double_factor_for_step,
+        );
         let fallbacks = chol.single_factor_fallbacks();
         let res = chol.factor(matrix);
         self.timers.factorization += t0.elapsed().as_secs_f64();
@@ -1192,7 +1201,9 @@ impl<const D: usize> Simulation<D> {
         let mut out = Ok(());
         for &w in weights {
             self.stage_dt = w * dt;
-            match pool.install(|| self.step_inner(0)) {
+            let outcome = pool.install(|| self.step_inner(0));
+            self.double_factor_for_step = false;
+            match outcome {
                 Ok(st) => {
                     total.newton += st.newton;
                     total.solver += st.solver;
@@ -1354,9 +1365,17 @@ impl<const D: usize> Simulation<D> {
             Ok(v) => v,
             Err(HpmError::NewtonNotConverged { .. })
                 if attempt == 0
-                    && matches!(self.precond, Precond::Cholesky { age, .. } if age > 0) =>
+                    && matches!(&self.precond, Precond::Cholesky { age, chol, .. }
+                        if *age > 0 || chol.factored_in_single_precision()) =>
             {
-                // A stale factor may be the cause: refactorise at qⁿ and try once more.
+                // A stale factor, or one too coarse in single precision, may be the cause:
+                // refactorise at qⁿ (in double precision) and try once more.
+                if let Precond::Cholesky { chol, .. } = &self.precond {
+                    if chol.factored_in_single_precision() {
+                        self.double_factor_for_step = true;
+                        self.double_factor_retries += 1;
+                    }
+                }
                 self.scratch.lambda = lambda;
                 self.refactor_due = true;
                 return self.step_inner(1);
@@ -1405,9 +1424,13 @@ impl<const D: usize> Simulation<D> {
         let mut refactored_at_new = false;
         let unilateral = self.config.free_surface.is_unilateral();
         if let (Precond::Cholesky { age, .. }, false) = (&self.precond, unilateral) {
+            // (After a retry in double precision the factor is made again in the configured
+            // precision, so the factor a step leaves behind never depends on a retry.)
             if newton_iterations > self.config.refactor_newton
                 || *age + 1 >= self.config.refactor_max_age
+                || self.double_factor_for_step
             {
+                self.double_factor_for_step = false;
                 self.refactor_due = true;
                 if let Err(e) = self.ensure_preconditioner(true) {
                     self.scratch.lambda = lambda;
@@ -1502,6 +1525,11 @@ impl<const D: usize> Simulation<D> {
                 step: self.step + 1,
                 what: "positions or momenta".into(),
             });
+        }
+        // A factor made in double precision for a retry and not replaced above (unilateral
+        // modes) is replaced at the next step, so that a checkpoint taken now resumes the same.
+        if self.double_factor_for_step {
+            self.refactor_due = true;
         }
         // Commit.
         let dom = &self.model.domain;
@@ -2032,6 +2060,12 @@ impl<const D: usize> Simulation<D> {
     /// double precision.
     pub fn single_factor_fallbacks(&self) -> u64 {
         self.single_factor_fallbacks
+    }
+
+    /// Steps whose Newton iteration failed with a single-precision factor and were redone
+    /// with one in double precision (since the simulation was built or loaded).
+    pub fn double_factor_retries(&self) -> u64 {
+        self.double_factor_retries
     }
 
     pub fn factorizations(&self) -> u64 {

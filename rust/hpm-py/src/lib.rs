@@ -779,6 +779,7 @@ impl Simulation {
             d.set_item("factorizations", s.factorizations())?;
             d.set_item("single_factorizations", s.single_factorizations())?;
             d.set_item("single_factor_fallbacks", s.single_factor_fallbacks())?;
+            d.set_item("double_factor_retries", s.double_factor_retries())?;
             d.set_item("symbolic_analyses", s.symbolic_analyses())?;
             let (rows, nnz, lnnz) = s.matrix_stats();
             d.set_item("matrix_rows", rows)?;
