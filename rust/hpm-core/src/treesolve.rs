@@ -1077,6 +1077,29 @@ mod tests {
         )
     }
 
+    /// Factors `a` on 1, 2 and 3 threads and returns what `read` takes of the factor,
+    /// checked to agree bit for bit.
+    fn factor_on_threads<T: PartialEq>(
+        chol: &mut Cholesky,
+        a: &SymmetricMatrix,
+        read: impl Fn(&Cholesky) -> Vec<T>,
+    ) -> Vec<T> {
+        let mut factors = Vec::new();
+        for threads in [1, 2, 3] {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| chol.factor(a)).unwrap();
+            factors.push(read(chol));
+        }
+        assert!(
+            factors[0] == factors[1] && factors[1] == factors[2],
+            "thread-count dependence"
+        );
+        factors.swap_remove(0)
+    }
+
     #[test]
     fn tree_factor_matches_faer_and_does_not_depend_on_the_thread_count() {
         let (a, pts) = wide_grid(60);
@@ -1085,19 +1108,8 @@ mod tests {
         assert!(chol.solve_pieces() >= 4, "{} pieces", chol.solve_pieces());
         chol.factor_sequential(&a).unwrap();
         let reference = chol.factor_values().unwrap().to_vec();
-        let mut factors = Vec::new();
-        for threads in [1, 2, 3] {
-            let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(threads)
-                .build()
-                .unwrap();
-            pool.install(|| chol.factor(&a)).unwrap();
-            factors.push(chol.factor_values().unwrap().to_vec());
-        }
-        assert!(
-            factors[0] == factors[1] && factors[1] == factors[2],
-            "thread-count dependence"
-        );
+        let factor = factor_on_threads(&mut chol, &a, |c| c.factor_values().unwrap().to_vec());
+        let factors = [factor];
         let scale = reference.iter().map(|v| v.abs()).fold(0.0, f64::max);
         let diff = factors[0]
             .iter()
@@ -1163,6 +1175,18 @@ mod tests {
         (diff, scale)
     }
 
+    /// A difference `diff` from double precision (on entries of size `scale`) that is
+    /// single precision's rounding (2^-24 ≈ 6e-8) grown by this well-conditioned system,
+    /// and not exact, or nothing was computed in single precision.
+    fn assert_single_precision(what: &str, diff: f64, scale: f64) {
+        println!(
+            "single-precision {what} off by {:.2e} of its scale",
+            diff / scale
+        );
+        assert!(diff <= 1e-5 * scale, "{what} off by {diff} (scale {scale})");
+        assert!(diff > 1e-12 * scale, "{what}: no rounding at all ({diff})");
+    }
+
     #[test]
     fn tree_solves_match_faer_and_do_not_depend_on_the_thread_count() {
         let (a, mut chol, b, reference) = factored_grid(false);
@@ -1197,14 +1221,7 @@ mod tests {
         assert!(chol.solves_in_single_precision());
         let x = solve_on_threads(&mut chol, &b);
         let (diff, scale) = max_diff(&x, &reference);
-        println!(
-            "single-precision solve off by {:.2e} of its scale",
-            diff / scale
-        );
-        // Single precision (2^-24 ≈ 6e-8) times the growth of this well-conditioned
-        // system's solve; and not exact, or it would not be a single-precision solve.
-        assert!(diff <= 1e-5 * scale, "off by {diff} (scale {scale})");
-        assert!(diff > 1e-12 * scale, "no rounding at all: {diff}");
+        assert_single_precision("solve", diff, scale);
         // Switching back solves in double precision again.
         chol.set_single_precision_solves(false);
         assert!(!chol.solves_in_single_precision());
@@ -1230,20 +1247,11 @@ mod tests {
         let mut x_ref = b.clone();
         chol.solve_in_place_sequential(&mut x_ref);
         chol.set_single_precision_factor(true);
-        let mut factors = Vec::new();
-        for threads in [1, 2, 3] {
-            let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(threads)
-                .build()
-                .unwrap();
-            pool.install(|| chol.factor(&a)).unwrap();
-            assert!(chol.factor_values().is_none(), "no double factor was made");
-            factors.push(chol.factor_values_single().unwrap().to_vec());
-        }
-        assert!(
-            factors[0] == factors[1] && factors[1] == factors[2],
-            "thread-count dependence"
-        );
+        let factor = factor_on_threads(&mut chol, &a, |c| {
+            assert!(c.factor_values().is_none(), "no double factor was made");
+            c.factor_values_single().unwrap().to_vec()
+        });
+        let factors = [factor];
         assert_eq!(chol.single_factor_fallbacks(), 0);
         assert!(chol.solves_in_single_precision());
         // Compared on the factor's entries: the strictly upper triangles of the supernodes'
@@ -1259,18 +1267,10 @@ mod tests {
         let widened: Vec<f64> = factors[0].iter().map(|&v| v as f64).collect();
         let widened = entries(&widened);
         let (diff, scale) = max_diff(&widened, &reference);
-        println!(
-            "single-precision factor off by {:.2e} of its scale",
-            diff / scale
-        );
-        // Single precision's rounding (2^-24 ≈ 6e-8) grown by the elimination of this
-        // well-conditioned matrix, and not exact.
-        assert!(diff <= 1e-5 * scale, "off by {diff} (scale {scale})");
-        assert!(diff > 1e-12 * scale, "no rounding at all: {diff}");
+        assert_single_precision("factor", diff, scale);
         let x = solve_on_threads(&mut chol, &b);
         let (diff, scale) = max_diff(&x, &x_ref);
-        assert!(diff <= 1e-5 * scale, "solve off by {diff} (scale {scale})");
-        assert!(diff > 1e-12 * scale, "no rounding at all: {diff}");
+        assert_single_precision("solve on a single-precision factor", diff, scale);
     }
 
     #[test]
