@@ -118,8 +118,9 @@ pub struct Config<const D: usize> {
     pub single_precision_solves: bool,
     /// Run the tree-parallel Cholesky factorisation itself in single precision (the solves
     /// then run in single precision too). A factorisation that meets a non-positive pivot
-    /// in single precision is redone in double precision. The residuals and the
-    /// projection's operator stay in double precision.
+    /// in single precision is redone in double precision, and a step whose Newton iteration
+    /// fails with a single-precision factor is redone once with a double-precision one. The
+    /// residuals and the projection's operator stay in double precision.
     pub single_precision_factor: bool,
     /// Worker threads (0: all cores).
     pub threads: usize,
@@ -950,6 +951,16 @@ impl<const D: usize> Simulation<D> {
         }
     }
 
+    /// Whether the Cholesky factor in use was made at an earlier step.
+    fn factor_is_stale(&self) -> bool {
+        matches!(self.precond, Precond::Cholesky { age, .. } if age > 0)
+    }
+
+    /// Whether the Cholesky factor in use was made in single precision.
+    fn factor_is_single(&self) -> bool {
+        matches!(&self.precond, Precond::Cholesky { chol, .. } if chol.factored_in_single_precision())
+    }
+
     fn finish_factor(&mut self, chol: Box<Cholesky>, matrix: SymmetricMatrix, analysed_at: u64) {
         self.factorizations += 1;
         self.precond = Precond::Cholesky {
@@ -991,7 +1002,6 @@ impl<const D: usize> Simulation<D> {
                 }
             })?;
         chol.set_single_precision_solves(self.config.single_precision_solves);
-        chol.set_single_precision_factor(self.config.single_precision_factor);
         self.timers.symbolic_analysis += t0.elapsed().as_secs_f64();
         self.symbolic_analyses += 1;
         Ok((Box::new(chol), matrix))
@@ -1012,6 +1022,7 @@ impl<const D: usize> Simulation<D> {
             assemble_newton_matrix(&self.model, &self.nl, geom, &self.dynamics.active, matrix)
         });
         let t0 = Instant::now();
+        // The configured precision, but double for a step being redone after a Newton failure.
         chol.set_single_precision_factor(
             self.config.single_precision_factor && !self.double_factor_for_step,
         );
@@ -1364,17 +1375,13 @@ impl<const D: usize> Simulation<D> {
         let (newton_iterations, mut solver_iterations, sweeps) = match result {
             Ok(v) => v,
             Err(HpmError::NewtonNotConverged { .. })
-                if attempt == 0
-                    && matches!(&self.precond, Precond::Cholesky { age, chol, .. }
-                        if *age > 0 || chol.factored_in_single_precision()) =>
+                if attempt == 0 && (self.factor_is_stale() || self.factor_is_single()) =>
             {
                 // A stale factor, or one too coarse in single precision, may be the cause:
                 // refactorise at qⁿ (in double precision) and try once more.
-                if let Precond::Cholesky { chol, .. } = &self.precond {
-                    if chol.factored_in_single_precision() {
-                        self.double_factor_for_step = true;
-                        self.double_factor_retries += 1;
-                    }
+                if self.factor_is_single() {
+                    self.double_factor_for_step = true;
+                    self.double_factor_retries += 1;
                 }
                 self.scratch.lambda = lambda;
                 self.refactor_due = true;
@@ -2050,7 +2057,6 @@ impl<const D: usize> Simulation<D> {
         }
     }
 
-    /// Number of numeric factorisations so far.
     /// Factorisations made in single precision (`Config::single_precision_factor`).
     pub fn single_factorizations(&self) -> u64 {
         self.single_factorizations
@@ -2068,6 +2074,7 @@ impl<const D: usize> Simulation<D> {
         self.double_factor_retries
     }
 
+    /// Number of numeric factorisations so far.
     pub fn factorizations(&self) -> u64 {
         self.factorizations
     }
