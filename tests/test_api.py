@@ -395,6 +395,80 @@ def test_states_kept_before_the_single_precision_factor_keep_their_fingerprint()
     assert int(still.state()["fingerprint"]) == 9808249457113227024
 
 
+def _splash(single_precision_factor: bool) -> _core.Simulation:
+    """The coarse tank (dx 0.05, support 4, core 250 Pa) with 3 m/s random velocities:
+    within a few steps particles collide and splash, and a step's Newton iteration fails."""
+    dx, depth, support = 0.05, 1.0, 4.0
+    scene = _core.standing_wave(
+        dim=2,
+        spacing=dx,
+        amplitude=0.1,
+        depth=depth,
+        wavelength=2.0,
+        density=1000.0,
+        wall_layers=4,
+        slab_layers=8,
+    )
+    fluid = np.asarray(scene["kinds"]) == 0
+    rng = np.random.default_rng(3)
+    pos = np.array(scene["positions"])[fluid]
+    pos += 0.1 * dx * rng.uniform(-1.0, 1.0, pos.shape)
+    pos[:, 1] = np.maximum(pos[:, 1], -depth + 0.3 * dx)
+    vel = 3.0 * rng.standard_normal(pos.shape)
+    return _core.Simulation(
+        pos,
+        vel,
+        np.asarray(scene["masses"])[fluid],
+        np.asarray(scene["kinds"])[fluid],
+        dt=1e-3,
+        spacing=dx,
+        box_lo=[-1.0, -depth - 10 * dx],
+        box_hi=[1.0, 1.0],
+        periodic=[True, False],
+        gravity=[0.0, -9.81],
+        support=support,
+        skin=0.15,
+        threads=2,
+        planar_walls=[(1, -depth, -1, 4)],
+        core_radius=0.5,
+        core_pressure=250.0,
+        single_precision_factor=single_precision_factor,
+    )
+
+
+def test_a_step_that_fails_with_a_single_precision_factor_is_redone_in_double() -> None:
+    # The step whose Newton iteration fails is tried once more with a double-precision
+    # factor; when that fails too, the error names the step and the simulation stays at
+    # the last good state, bit for bit, as it does without the single-precision factor.
+    for single in (True, False):
+        sim = _splash(single)
+        assert sim.info()["single_precision_factor"] is single
+        for _ in range(40):
+            good = (sim.positions, sim.velocities, sim.pressure, sim.step_count, sim.time)
+            retries = int(sim.info()["double_factor_retries"])
+            try:
+                sim.step(1)
+            except hpm_rs.ConvergenceError as e:
+                message = str(e)
+                break
+        else:
+            pytest.fail("the splash ran 40 steps without a Newton failure")
+        assert f"after step {good[3]}: residual" in message
+        assert message.endswith(f"left at step {good[3]}")
+        assert "residual" in message
+        # Exactly the failing step was redone, and only with a single-precision factor.
+        assert int(sim.info()["double_factor_retries"]) == retries + int(single)
+        if single:
+            assert int(sim.info()["single_factorizations"]) >= good[3] > 0
+        else:
+            assert int(sim.info()["single_factorizations"]) == 0
+        np.testing.assert_array_equal(sim.positions, good[0])
+        np.testing.assert_array_equal(sim.velocities, good[1])
+        np.testing.assert_array_equal(sim.pressure, good[2])
+        assert (sim.step_count, sim.time) == (good[3], good[4])
+        assert len(sim.diagnostics()["time"]) == good[3] + 1
+
+
 def test_solve_precision_and_symbolic_reuse_change_the_cost_not_the_trajectory() -> None:
     d = _drop(n=12)
     runs = {}

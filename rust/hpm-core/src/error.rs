@@ -11,10 +11,12 @@ pub enum HpmError {
     InvalidInput(String),
     /// Newton–Raphson for the position constraints `g(q^{n+1}) = 0` failed.
     #[error(
-        "Newton-Raphson did not converge at step {step}: residual max|g|/V = {residual:.3e} after \
-         {iterations} iterations (tolerance {tolerance:.1e}); the simulation was left at step {step}"
+        "Newton-Raphson did not converge in the step after step {step}: residual max|g|/V = \
+         {residual:.3e} after {iterations} iterations (tolerance {tolerance:.1e}); the simulation \
+         was left at step {step}"
     )]
     NewtonNotConverged {
+        /// The last good step, at which the simulation was left (the failed one is `step + 1`).
         step: u64,
         residual: f64,
         iterations: usize,
