@@ -467,6 +467,13 @@ def test_a_step_that_fails_with_a_single_precision_factor_is_redone_in_double() 
         np.testing.assert_array_equal(sim.pressure, good[2])
         assert (sim.step_count, sim.time) == (good[3], good[4])
         assert len(sim.diagnostics()["time"]) == good[3] + 1
+        # Calmed down, it goes on from there exactly as a run resumed from its state does.
+        resumed = _splash(single)
+        resumed.load_state(sim.state())
+        for s in (sim, resumed):
+            s.zero_momenta()
+            s.step(3)
+        np.testing.assert_array_equal(resumed.positions, sim.positions)
 
 
 def test_solve_precision_and_symbolic_reuse_change_the_cost_not_the_trajectory() -> None:

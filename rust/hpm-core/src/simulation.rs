@@ -1213,6 +1213,12 @@ impl<const D: usize> Simulation<D> {
         for &w in weights {
             self.stage_dt = w * dt;
             let outcome = pool.install(|| self.step_inner(0));
+            // A step that failed after its retry in double precision leaves that factor
+            // behind: make it again in the configured precision before the next step, as a
+            // run resumed from this state would.
+            if outcome.is_err() && self.double_factor_for_step {
+                self.refactor_due = true;
+            }
             self.double_factor_for_step = false;
             match outcome {
                 Ok(st) => {
