@@ -470,6 +470,7 @@ def test_a_step_that_fails_with_a_single_precision_factor_is_redone_in_double() 
         # Calmed down, it goes on from there exactly as a run resumed from its state does.
         resumed = _splash(single)
         resumed.load_state(sim.state())
+        assert resumed.info()["double_factor_retries"] == sim.info()["double_factor_retries"]
         for s in (sim, resumed):
             s.zero_momenta()
             s.step(3)

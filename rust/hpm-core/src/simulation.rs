@@ -403,6 +403,9 @@ pub struct Checkpoint<const D: usize> {
     /// failed and were redone in double precision.
     pub single_factorizations: u64,
     pub single_factor_fallbacks: u64,
+    /// Steps whose Newton iteration failed with a single-precision factor and was redone
+    /// with a double-precision one.
+    pub double_factor_retries: u64,
     pub symbolic_analyses: u64,
     pub refactor_due: bool,
     pub factor: Option<FactorCheckpoint<D>>,
@@ -1897,6 +1900,7 @@ impl<const D: usize> Simulation<D> {
             factorizations: self.factorizations,
             single_factorizations: self.single_factorizations,
             single_factor_fallbacks: self.single_factor_fallbacks,
+            double_factor_retries: self.double_factor_retries,
             symbolic_analyses: self.symbolic_analyses,
             refactor_due: self.refactor_due,
             factor,
@@ -2007,6 +2011,7 @@ impl<const D: usize> Simulation<D> {
         self.factorizations = c.factorizations;
         self.single_factorizations = c.single_factorizations;
         self.single_factor_fallbacks = c.single_factor_fallbacks;
+        self.double_factor_retries = c.double_factor_retries;
         self.symbolic_analyses = c.symbolic_analyses;
         self.refactor_due = c.refactor_due;
         self.history.clear();
@@ -2075,7 +2080,7 @@ impl<const D: usize> Simulation<D> {
     }
 
     /// Steps whose Newton iteration failed with a single-precision factor and were redone
-    /// with one in double precision (since the simulation was built or loaded).
+    /// with one in double precision (kept in checkpoints).
     pub fn double_factor_retries(&self) -> u64 {
         self.double_factor_retries
     }

@@ -310,6 +310,7 @@ fn state_dict<'py, const D: usize>(
     d.set_item("factorizations", c.factorizations)?;
     d.set_item("single_factorizations", c.single_factorizations)?;
     d.set_item("single_factor_fallbacks", c.single_factor_fallbacks)?;
+    d.set_item("double_factor_retries", c.double_factor_retries)?;
     d.set_item("symbolic_analyses", c.symbolic_analyses)?;
     d.set_item("refactor_due", c.refactor_due)?;
     if let Some(f) = &c.factor {
@@ -423,6 +424,7 @@ fn checkpoint_from<const D: usize>(state: &Bound<'_, PyAny>) -> PyResult<hpm_cor
         // (Absent from checkpoints written before single-precision factorisations.)
         single_factorizations: optional_count(state, "single_factorizations")?,
         single_factor_fallbacks: optional_count(state, "single_factor_fallbacks")?,
+        double_factor_retries: optional_count(state, "double_factor_retries")?,
         symbolic_analyses: state_scalar(state, "symbolic_analyses", "int")?,
         refactor_due: state_scalar(state, "refactor_due", "bool")?,
         factor,
