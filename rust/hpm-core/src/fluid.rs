@@ -393,10 +393,7 @@ pub fn newton_pattern<const D: usize>(
                         continue;
                     }
                     // The lists are sorted by index: start at the first j ≥ i.
-                    let range = nl.range(k);
-                    let first = range.start
-                        + nl.index[range.clone()].partition_point(|&j| (j as usize) < i);
-                    for sk in first..range.end {
+                    for sk in nl.from_slot(si, k) {
                         let j = nl.index[sk] as usize;
                         if j >= n_mobile {
                             break;
@@ -485,17 +482,13 @@ pub fn assemble_newton_matrix<const D: usize>(
                 };
                 // The lists are sorted by index (walls last): start at the first j ≥ i and
                 // stop at the first wall.
-                let range = nl.range(k);
-                let first =
-                    range.start + nl.index[range.clone()].partition_point(|&j| (j as usize) < i);
-                for sk in first..range.end {
+                for sk in nl.from_slot(si, k) {
                     let j = nl.index[sk] as usize;
                     if j >= nm {
                         break;
                     }
-                    if j != k && geom.dw[sk] == 0.0 {
-                        continue;
-                    }
+                    // (A skin pair, outside the support, has f' = 0 and adds an exact zero:
+                    // testing for it costs more than the product.)
                     let s = slot_of[j];
                     if s == u32::MAX {
                         continue;

@@ -16,6 +16,10 @@ pub struct NeighborList {
     pub start: Vec<usize>,
     /// Neighbour indices, sorted per particle, self included.
     pub index: Vec<u32>,
+    /// Per slot `s` of a pair `(i, k)` with `k` a query particle: the first slot of `k`'s
+    /// list whose neighbour is `≥ i` (the lists are sorted, so the walk over the pairs
+    /// `(k, j ≥ i)` starts there without a search); 0 when `k` has no list.
+    pub first_from: Vec<u32>,
     /// Search radius the lists were built with.
     pub cutoff: f64,
 }
@@ -41,6 +45,13 @@ impl NeighborList {
     /// Whether there are no query particles.
     pub fn is_empty(&self) -> bool {
         self.len() == 0
+    }
+
+    /// The slots of `k`'s list holding neighbours `j ≥ i`, for the slot `s` of the pair
+    /// `(i, k)` in `i`'s list (`k` a query particle).
+    #[inline]
+    pub fn from_slot(&self, s: usize, k: usize) -> std::ops::Range<usize> {
+        self.first_from[s] as usize..self.start[k + 1]
     }
 
     /// Total number of stored pairs (self pairs included).
@@ -253,7 +264,39 @@ impl NeighborList {
             debug_assert_eq!(k, b - a);
             slots.sort_unstable();
         });
+        self.index_first_from()?;
         self.cutoff = cutoff;
+        Ok(())
+    }
+
+    /// Fills [`NeighborList::first_from`] from `start` and `index` (sorted lists).
+    pub fn index_first_from(&mut self) -> Result<()> {
+        if self.index.len() > u32::MAX as usize {
+            return invalid("more than 2^32 neighbour pairs are not supported");
+        }
+        let n_query = self.len();
+        self.first_from.clear();
+        self.first_from.resize(self.index.len(), 0);
+        let (index, start) = (&self.index, &self.start);
+        self.first_from
+            .par_chunks_mut(1 << 12)
+            .enumerate()
+            .for_each(|(c, chunk)| {
+                let s0 = c << 12;
+                // The owner of slot s0, then of each following slot.
+                let mut i = start.partition_point(|&x| x <= s0) - 1;
+                for (o, f) in chunk.iter_mut().enumerate() {
+                    let s = s0 + o;
+                    while start[i + 1] <= s {
+                        i += 1;
+                    }
+                    let k = index[s] as usize;
+                    if k < n_query {
+                        let list = &index[start[k]..start[k + 1]];
+                        *f = (start[k] + list.partition_point(|&j| (j as usize) < i)) as u32;
+                    }
+                }
+            });
         Ok(())
     }
 }
@@ -337,6 +380,7 @@ mod tests {
             let fresh = NeighborList::build(&moved, n_query, &dom, r).unwrap();
             assert_eq!(nl.start, fresh.start);
             assert_eq!(nl.index, fresh.index);
+            assert_eq!(nl.first_from, fresh.first_from);
             for i in (0..n_query).step_by(13) {
                 assert_eq!(nl.of(i), brute(&moved, &dom, r, i).as_slice());
             }
@@ -358,6 +402,23 @@ mod tests {
         let nl = NeighborList::build(&q2, 300, &dom2, 0.17).unwrap();
         for i in 0..300 {
             assert_eq!(nl.of(i), brute(&q2, &dom2, 0.17, i).as_slice());
+        }
+        // Each pair's walk over its partner's list starts at the partner's first j ≥ i
+        // (particles 300.. have no lists: 0).
+        for i in 0..300 {
+            for s in nl.range(i) {
+                let k = nl.index[s] as usize;
+                let expect = if k < 300 {
+                    let r = nl.range(k);
+                    r.clone().find(|&t| nl.index[t] as usize >= i).unwrap_or(r.end)
+                } else {
+                    0
+                };
+                assert_eq!(nl.first_from[s] as usize, expect, "slot {s} of {i}");
+                if k < 300 {
+                    assert_eq!(nl.index[nl.first_from[s] as usize] as usize, i);
+                }
+            }
         }
         let q3: Vec<Vector<3>> = (0..600)
             .map(|_| {

@@ -61,11 +61,13 @@ impl<const D: usize> Reference<D> {
             );
             start.push(index.len());
         }
-        let nl = NeighborList {
+        let mut nl = NeighborList {
             start,
             index,
+            first_from: Vec::new(),
             cutoff: kernel.radius(),
         };
+        nl.index_first_from()?;
         let m = nl.pairs();
         let mut owner = vec![0u32; m];
         for i in 0..n {
