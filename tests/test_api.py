@@ -367,10 +367,12 @@ def test_a_single_precision_factor_keeps_the_trajectory_and_resumes_bit_for_bit(
     resumed.step(10)
     np.testing.assert_array_equal(resumed.positions, sim.positions)
     # A state written before these counters existed loads, with them at zero.
-    old = {k: v for k, v in state.items() if not k.startswith("single_factor")}
+    new_keys = ("single_factor", "double_factor_retries")
+    old = {k: v for k, v in state.items() if not k.startswith(new_keys)}
     again = standing_wave_simulation(spacing=0.05, dt=2e-3, single_precision_factor=True)
     again.load_state(old)
     assert again.info()["single_factorizations"] == 0
+    assert again.info()["double_factor_retries"] == 0
     # The precision of the factor is part of the parameters a state belongs to.
     double = standing_wave_simulation(spacing=0.05, dt=2e-3)
     with pytest.raises(ValueError, match="fingerprint"):
