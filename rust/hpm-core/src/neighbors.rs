@@ -410,7 +410,9 @@ mod tests {
                 let k = nl.index[s] as usize;
                 let expect = if k < 300 {
                     let r = nl.range(k);
-                    r.clone().find(|&t| nl.index[t] as usize >= i).unwrap_or(r.end)
+                    r.clone()
+                        .find(|&t| nl.index[t] as usize >= i)
+                        .unwrap_or(r.end)
                 } else {
                     0
                 };
