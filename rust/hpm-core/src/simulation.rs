@@ -1216,10 +1216,11 @@ impl<const D: usize> Simulation<D> {
         for &w in weights {
             self.stage_dt = w * dt;
             let outcome = pool.install(|| self.step_inner(0));
-            // A step that failed after its retry in double precision leaves that factor
-            // behind: make it again in the configured precision before the next step, as a
-            // run resumed from this state would.
-            if outcome.is_err() && self.double_factor_for_step {
+            // A factor made in double precision for a retry and not replaced at the end of
+            // the stage (unilateral modes, or a stage that failed even so) is made again in
+            // the configured precision before the next one, as a run resumed from this state
+            // would.
+            if self.double_factor_for_step {
                 self.refactor_due = true;
             }
             self.double_factor_for_step = false;
@@ -1541,11 +1542,6 @@ impl<const D: usize> Simulation<D> {
                 step: self.step + 1,
                 what: "positions or momenta".into(),
             });
-        }
-        // A factor made in double precision for a retry and not replaced above (unilateral
-        // modes) is replaced at the next step, so that a checkpoint taken now resumes the same.
-        if self.double_factor_for_step {
-            self.refactor_due = true;
         }
         // Commit.
         let dom = &self.model.domain;
