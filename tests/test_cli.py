@@ -160,27 +160,29 @@ def test_the_solve_options_reach_the_solver_and_keep_the_trajectory(
         {
             "default": [],
             "double": ["--symbolic-reuse", "0", "--solve-precision", "double"],
-            "single-factor": ["--solve-precision", "single-factor"],
+            "single": ["--solve-precision", "single"],
             "lagged": ["--refactor-newton", "6"],
         },
     )
     default, double = runs["default"][0], runs["double"][0]
     assert (default["parameters"]["symbolic_reuse"], default["parameters"]["solve_precision"]) == (
         1,
-        "single",
+        "single-factor",
     )
     assert default["info"]["single_precision_solves"] is True
     assert default["info"]["symbolic_reuse"] == 1
     assert double["info"]["single_precision_solves"] is False
     assert double["info"]["symbolic_reuse"] == 0
-    # The factorisations themselves run in single precision only when asked to.
-    single = runs["single-factor"][0]
-    assert single["parameters"]["solve_precision"] == "single-factor"
-    assert default["info"]["single_precision_factor"] is False
-    assert single["info"]["single_precision_factor"] is True
-    assert default["info"]["single_factorizations"] == 0
-    assert single["info"]["single_factorizations"] == single["info"]["factorizations"] > 0
-    assert single["info"]["single_factor_fallbacks"] == 0
+    # By default the factorisations themselves run in single precision; "single" keeps
+    # them in double and rounds the factor for the solves.
+    assert default["info"]["single_precision_factor"] is True
+    assert default["info"]["single_factorizations"] == default["info"]["factorizations"] > 0
+    assert default["info"]["single_factor_fallbacks"] == 0
+    assert default["info"]["double_factor_retries"] == 0
+    single = runs["single"][0]
+    assert single["parameters"]["solve_precision"] == "single"
+    assert single["info"]["single_precision_factor"] is False
+    assert single["info"]["single_factorizations"] == 0
     assert single["info"]["single_precision_solves"] is True
     # Each rebuild gets its own analysis without reuse, so there are more of them.
     assert double["info"]["symbolic_analyses"] > default["info"]["symbolic_analyses"]
@@ -189,7 +191,7 @@ def test_the_solve_options_reach_the_solver_and_keep_the_trajectory(
     assert (default["info"]["refactor_newton"], lagged["info"]["refactor_newton"]) == (0, 6)
     assert lagged["info"]["factorizations"] < default["info"]["factorizations"]
     # Both converge Newton to the same tolerance: the same wave to far below a spacing.
-    for other in ("double", "single-factor", "lagged"):
+    for other in ("double", "single", "lagged"):
         diff = max(abs(a - b) for a, b in zip(runs["default"][1], runs[other][1], strict=True))
         assert diff < 1e-6 * 0.05, other
     for flag in ("--symbolic-reuse", "--refactor-newton"):

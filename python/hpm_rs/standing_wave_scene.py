@@ -70,7 +70,7 @@ FLUID_DEFAULTS: dict[str, Any] = {
     "integrator": "rattle",
     "tolerance": 1e-10,
     "symbolic_reuse": 1,
-    "solve_precision": "single",
+    "solve_precision": "single-factor",
     "refactor_newton": 0,
     "skin": scenes.DEFAULT_SKIN,
 }
@@ -189,6 +189,7 @@ def solve_options(params: dict[str, Any]) -> dict[str, Any]:
         if isinstance(v, bool) or not isinstance(v, int) or v < 0:
             raise ValueError(f"{name} must be a non-negative whole number, got {v!r}")
         counts[name] = v
+    # Parameters saved before solve_precision existed ran with "single".
     precision = params.get("solve_precision", "single")
     if precision not in SOLVE_PRECISIONS:
         raise ValueError(
