@@ -35,8 +35,7 @@ def build(args: argparse.Namespace, single_factor: bool) -> Any:
             kept = np.array(f["positions"]), np.array(f["masses"])
         # Whatever parameters the set was made with: the start is the same for both runs.
         original = scenes._read_relaxed_start
-        # Copies: the scene stretches the set it is given in place.
-        scenes._read_relaxed_start = lambda path, key: (kept[0].copy(), kept[1].copy())  # type: ignore[assignment]
+        scenes._read_relaxed_start = lambda path, key: kept  # type: ignore[assignment]
         relaxed = {"lattice": "relaxed", "relaxed_start": args.relaxed}
     try:
         return scenes.standing_wave_simulation(

@@ -208,6 +208,7 @@ def standing_wave_simulation(
                 _write_relaxed_start(relaxed_start, key, settled, still_mass)
         k = 2.0 * math.pi / wavelength
         stretch = (depth + amplitude * np.cos(k * (settled[:, 0] + 0.5 * wavelength))) / depth
+        settled = settled.copy()  # the set read or relaxed above is left as it was
         settled[:, 1] = -depth + (settled[:, 1] + depth) * stretch
         fluid_mass = still_mass * stretch
         wall = kinds == 1
