@@ -153,6 +153,48 @@ def test_a_kept_relaxed_set_of_other_parameters_is_relaxed_afresh(tmp_path: Path
     assert not np.array_equal(other.positions, fresh.positions)
 
 
+def test_a_relaxed_set_is_taken_from_another_run_with_other_solver_costs_only(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    kw = {"spacing": 0.1, "dt": 4e-3, "threads": 1, "lattice": "relaxed", "relax_time": 0.2}
+    theirs = tmp_path / "theirs.npz"
+    made = standing_wave_simulation(**kw, relaxed_start=theirs)
+    ours = tmp_path / "ours.npz"
+    # Another factor precision and refactorisation: the set is taken, not relaxed again
+    # (a relaxation under these options rounds differently).
+    costs = {"single_precision_factor": True, "refactor_newton": 3}
+    relaxed = standing_wave_simulation(**kw, **costs)
+    taken = standing_wave_simulation(**kw, **costs, relaxed_from=theirs, relaxed_start=ours)
+    assert np.array_equal(taken.positions, made.positions)
+    assert np.array_equal(taken.masses, made.masses)
+    assert not np.array_equal(relaxed.positions, made.positions)
+    # It is kept under this simulation's own parameters, so a resume finds it there.
+    again = standing_wave_simulation(**kw, **costs, relaxed_start=ours)
+    assert np.array_equal(again.positions, made.positions)
+    # Other physics is refused, naming what differs.
+    with pytest.raises(ValueError, match=r"relax_time \(0\.2 there, 0\.1 here\)"):
+        standing_wave_simulation(**{**kw, "relax_time": 0.1}, relaxed_from=theirs)
+    with pytest.raises(ValueError, match="support"):
+        standing_wave_simulation(**kw, support=3.0, relaxed_from=theirs)
+    with pytest.raises(ValueError, match="lattice='relaxed'"):
+        standing_wave_simulation(spacing=0.1, relaxed_from=theirs)
+    with pytest.raises(ValueError, match="cannot read"):
+        standing_wave_simulation(**kw, relaxed_from=tmp_path / "missing.npz")
+    # On the command line: a one-line message and exit status 2.
+    base = ["run", "standing-wave", "--dx", "0.1", "--dt", "4e-3", "--t-end", "0.008"]
+    base += ["--lattice", "relaxed", "--relax-time", "0.4", "--quiet"]
+    code = cli.main([*base, "--relaxed-from", str(theirs), "--out", str(tmp_path / "run")])
+    assert code == 2
+    assert "relax_time (0.2 there, 0.4 here)" in capsys.readouterr().err
+    base[base.index("0.4")] = "0.2"
+    run = tmp_path / "run2"
+    args = [*base, "--solve-precision", "single", "--relaxed-from", str(theirs)]
+    assert cli.main([*args, "--out", str(run)]) == 0
+    with np.load(run / "relaxed_start.npz") as f, np.load(theirs) as g:
+        assert np.array_equal(f["positions"], g["positions"])
+        assert str(f["key"]) != str(g["key"])
+
+
 class _Stop(Exception):
     pass
 

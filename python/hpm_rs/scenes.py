@@ -61,6 +61,7 @@ def standing_wave_simulation(
     refactor_newton: int = 0,
     skin: float = DEFAULT_SKIN,
     relax_progress: Callable[[int, int], None] | None = None,
+    relaxed_from: str | os.PathLike[str] | None = None,
 ) -> _core.Simulation:
     """The paper's standing wave (Suzuki & Koshizuka, §3(1)) as a simulation.
 
@@ -96,7 +97,16 @@ def standing_wave_simulation(
     the relaxation runs, the file keeps its state every :data:`RELAX_SAVE_EVERY` steps, and a
     relaxation that was stopped continues from there, to the same set bit for bit.
     ``relax_progress(done, total)`` is called after each of those stretches of steps.
+
+    ``relaxed_from`` names the ``relaxed_start`` file of another run to take the set from
+    instead of relaxing, when ``relaxed_start`` does not hold it already. Its parameters
+    must be these except for the solver's costs (:data:`SOLVER_ONLY_KEYS`: they change
+    how the relaxation was computed, not what it computes, beyond round-off), else a
+    ``ValueError`` names the ones that differ. The set is then written to
+    ``relaxed_start`` under this simulation's parameters, so a resume reads it there.
     """
+    if relaxed_from is not None and lattice != "relaxed":
+        raise ValueError("relaxed_from needs lattice='relaxed'")
     if lattice not in ("square", "relaxed"):
         raise ValueError(f"lattice must be 'square' or 'relaxed', got {lattice!r}")
     if walls not in ("planar", "particles"):
@@ -172,6 +182,10 @@ def standing_wave_simulation(
             sort_keys=True,
         )
         cached = _read_relaxed_start(relaxed_start, key)
+        if cached is None and relaxed_from is not None:
+            cached = _read_relaxed_from(relaxed_from, key)
+            if relaxed_start is not None:
+                _write_relaxed_start(relaxed_start, key, *cached)
         if cached is not None:
             settled, still_mass = cached
         else:
@@ -322,6 +336,53 @@ def _read_relaxed_start(
         return None  # unreadable or foreign: relax afresh and overwrite it
     if positions.ndim != 2 or masses.shape != (positions.shape[0],):
         return None
+    return positions, masses
+
+
+SOLVER_ONLY_KEYS = frozenset(
+    {
+        "version",
+        "linear_solver",
+        "ordering",
+        "symbolic_reuse",
+        "single_precision_solves",
+        "single_precision_factor",
+        "refactor_newton",
+        "skin",
+    }
+)
+"""Parameters of a relaxed set that ``relaxed_from`` may differ in: the solver's costs and
+the version that made it."""
+
+
+def _read_relaxed_from(path: str | os.PathLike[str], key: str) -> tuple[np.ndarray, np.ndarray]:
+    """The relaxed set of another run kept in ``path``, whose parameters must match
+    ``key`` up to :data:`SOLVER_ONLY_KEYS`."""
+    try:
+        with np.load(Path(path), allow_pickle=False) as f:
+            if "key" not in f.files or "positions" not in f.files or "masses" not in f.files:
+                raise ValueError(
+                    f"relaxed_from: {path} holds no finished relaxed set (it needs "
+                    "the arrays key, positions and masses)"
+                )
+            theirs = json.loads(str(f["key"]))
+            positions = np.array(f["positions"], dtype=np.float64)
+            masses = np.array(f["masses"], dtype=np.float64)
+    except (OSError, json.JSONDecodeError) as err:
+        raise ValueError(f"relaxed_from: cannot read {path}: {err}") from err
+    ours = json.loads(key)
+    if not isinstance(theirs, dict):
+        raise ValueError(f"relaxed_from: {path} has no parameters")  # noqa: TRY004 (bad file, not a bad argument type)
+    differ = sorted(
+        name
+        for name in set(ours) | set(theirs)
+        if name not in SOLVER_ONLY_KEYS and ours.get(name) != theirs.get(name)
+    )
+    if differ:
+        shown = ", ".join(f"{n} ({theirs.get(n)!r} there, {ours.get(n)!r} here)" for n in differ)
+        raise ValueError(f"relaxed_from: {path} was relaxed with other parameters: {shown}")
+    if positions.ndim != 2 or masses.shape != (positions.shape[0],):
+        raise ValueError(f"relaxed_from: {path} has arrays of mismatched shapes")
     return positions, masses
 
 

@@ -260,6 +260,14 @@ class StandingWave(FluidSceneSpec):
             help="simulated seconds of relaxation for --lattice relaxed (2)",
         )
         parser.add_argument(
+            "--relaxed-from",
+            type=Path,
+            default=None,
+            help="take the relaxed still-water set from this relaxed_start.npz of another "
+            "run instead of relaxing; its parameters must be these up to the solver's "
+            "costs (precision, refactorisation, skin, ordering)",
+        )
+        parser.add_argument(
             "--core-radius",
             type=float,
             default=0.0,
@@ -309,6 +317,9 @@ class StandingWave(FluidSceneSpec):
             "preset": getattr(args, "preset", "paper"),
             "lattice": pick("lattice"),
             "relax_time": args.relax_time,
+            "relaxed_from": None
+            if getattr(args, "relaxed_from", None) is None
+            else str(args.relaxed_from),
             "core_radius": pick("core_radius"),
             "core_pressure": pick("core_pressure"),
         }
@@ -343,6 +354,7 @@ class StandingWave(FluidSceneSpec):
             core_pressure=p.get("core_pressure", 0.0),
             relaxed_start=relaxed_start,
             relax_progress=progress,
+            relaxed_from=p.get("relaxed_from"),
             **solve_options(p),
         )
 
