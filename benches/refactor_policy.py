@@ -61,9 +61,7 @@ def main() -> int:
         source = KEEP / f"{args.preset}-dx{args.dx:g}-rx{args.relax_time:g}.npz"
         relax_time = args.relax_time
         # Relaxed once, with the default policy; every value below takes this set.
-        standing_wave_simulation(
-            **common, **precision, relax_time=relax_time, relaxed_start=source
-        )
+        standing_wave_simulation(**common, **precision, relax_time=relax_time, relaxed_start=source)
     print(
         f"preset {args.preset}, dx {args.dx:g}, dt {args.dt:g}, {args.steps} steps, "
         f"{args.threads} threads, {args.solve_precision}, relaxed set {source}"
