@@ -92,6 +92,7 @@ def test_non_contiguous_and_integer_inputs_are_accepted() -> None:
         ({"core_radius": -0.1}, "core radius"),
         ({"core_pressure": float("inf")}, "core pressure"),
         ({"core_pressure": -5.0}, "core pressure"),
+        ({"core_shape": "cone"}, "core_shape"),
     ],
 )
 def test_bad_parameters_raise_value_error(over: dict[str, object], fragment: str) -> None:
@@ -341,6 +342,45 @@ def test_core_repulsion_is_inert_while_particles_keep_their_spacing() -> None:
         assert sim.info()["core_radius"] == radius
     np.testing.assert_array_equal(runs[0.0][0], runs[0.3][0])
     np.testing.assert_array_equal(runs[0.0][1], runs[0.3][1])
+
+
+def test_the_core_shape_reaches_the_solver_and_changes_only_a_close_pair() -> None:
+    # Inert on the coarse wave with either profile (no pair inside 0.3 spacings)...
+    runs = {}
+    for shape in ("cusp", "smooth"):
+        sim = standing_wave_simulation(
+            spacing=0.1, dt=4e-3, core_radius=0.3, core_pressure=1e3, core_shape=shape
+        )
+        sim.step(30)
+        assert sim.info()["core_shape"] == shape
+        runs[shape] = sim.positions
+    np.testing.assert_array_equal(runs["cusp"], runs["smooth"])
+    # ...and a pair pushed inside the core feels the profile: the cone pushes harder there.
+    energy = {}
+    for shape in ("cusp", "smooth"):
+        sim = standing_wave_simulation(
+            spacing=0.1, dt=4e-3, core_radius=0.5, core_pressure=1e3, core_shape=shape
+        )
+        q = np.array(sim.positions)
+        q[1] = q[0] + [0.01, 0.0]
+        moved = _core.Simulation(
+            q,
+            np.zeros_like(q),
+            sim.masses,
+            sim.kinds,
+            dt=4e-3,
+            spacing=0.1,
+            box_lo=sim.info()["box_lo"],
+            box_hi=sim.info()["box_hi"],
+            periodic=[True, False],
+            planar_walls=[(1, -1.0, -1, 3)],
+            core_radius=0.5,
+            core_pressure=1e3,
+            core_shape=shape,
+        )
+        energy[shape] = moved.diagnostics()["e_potential"][0]
+    # At r = 0.2 r_c: (1 − 0.2)⁴ = 0.41 against (1 − 0.04)⁴ = 0.85 of the barrier, per pair.
+    assert energy["smooth"] > energy["cusp"]
 
 
 def test_a_single_precision_factor_keeps_the_trajectory_and_resumes_bit_for_bit() -> None:

@@ -31,6 +31,9 @@ class Simulation:
     ``core_radius`` (spacings, below 1) and ``core_pressure`` (Pa) switch on a short-range
     repulsion ``φ(r) = P_c V̄ (1 − r/r_c)⁴`` between particles closer than ``r_c``: a term
     of ``U(q)`` that stops particle pairing and is inert while particles keep their spacing.
+    ``core_shape="smooth"`` uses ``P_c V̄ (1 − r²/r_c²)⁴`` instead, smooth at ``r = 0``
+    (the default ``"cusp"`` is a cone there, which no step resolves when a pair passes
+    through coincidence; ``docs/method.md``).
     ``symbolic_reuse``: neighbour-list rebuilds across which the Cholesky factor's pattern
     and symbolic analysis are kept (0: analyse after every rebuild).
     ``single_precision_solves``: run the Cholesky solves (Newton directions, projection
@@ -74,6 +77,7 @@ class Simulation:
         ordering: str = "nested-dissection",
         core_radius: float = 0.0,
         core_pressure: float = 0.0,
+        core_shape: str = "cusp",
         symbolic_reuse: int = 1,
         single_precision_solves: bool = True,
         single_precision_factor: bool = False,
@@ -133,7 +137,7 @@ class Simulation:
     def info(self) -> dict[str, object]:
         """Parameters and counters: dim, spacing, support, support_radius, kernel, dt,
         tolerance, free_surface, linear_solver, ordering, integrator, core_radius,
-        core_pressure, skin, symbolic_reuse, single_precision_solves, single_precision_factor,
+        core_pressure, core_shape, skin, symbolic_reuse, single_precision_solves, single_precision_factor,
         refactor_newton, threads, gravity, n_particles, n_fluid, neighbor_rebuilds,
         factorizations, single_factorizations, single_factor_fallbacks, double_factor_retries
         (steps redone with a double-precision factor after a Newton failure with a

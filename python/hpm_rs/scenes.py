@@ -54,6 +54,7 @@ def standing_wave_simulation(
     relax_time: float = 2.0,
     core_radius: float = 0.0,
     core_pressure: float = 0.0,
+    core_shape: str = "cusp",
     relaxed_start: str | os.PathLike[str] | None = None,
     symbolic_reuse: int = 1,
     single_precision_solves: bool = True,
@@ -83,8 +84,8 @@ def standing_wave_simulation(
     an order of magnitude less), though not strictly stable either.
 
     ``core_radius`` (spacings) and ``core_pressure`` (Pa) switch on the short-range repulsion
-    against particle pairing (:class:`Simulation`; ``docs/method.md``), for the relaxation
-    and the run alike.
+    against particle pairing, ``core_shape`` picks its profile (:class:`Simulation`;
+    ``docs/method.md``), for the relaxation and the run alike.
 
     ``symbolic_reuse``, ``single_precision_solves``, ``single_precision_factor`` and
     ``refactor_newton`` set the Cholesky solver's costs, and ``skin`` the Verlet skin (:class:`Simulation`), for the relaxation
@@ -158,6 +159,9 @@ def standing_wave_simulation(
             solve_options["refactor_newton"] = refactor_newton
         if skin != DEFAULT_SKIN:
             solve_options["skin"] = skin
+        # The core's profile is physics, not a solver cost: it enters the key as it is.
+        if core_shape != "cusp":
+            solve_options["core_shape"] = core_shape
         key = json.dumps(
             {
                 **solve_options,
@@ -208,6 +212,7 @@ def standing_wave_simulation(
                 tolerance=tolerance,
                 core_radius=core_radius,
                 core_pressure=core_pressure,
+                core_shape=core_shape,
                 symbolic_reuse=symbolic_reuse,
                 single_precision_solves=single_precision_solves,
                 single_precision_factor=single_precision_factor,
@@ -254,6 +259,7 @@ def standing_wave_simulation(
         tolerance=tolerance,
         core_radius=core_radius,
         core_pressure=core_pressure,
+        core_shape=core_shape,
         symbolic_reuse=symbolic_reuse,
         single_precision_solves=single_precision_solves,
         single_precision_factor=single_precision_factor,
@@ -415,6 +421,7 @@ def particle_simulation(
     tolerance: float = 1e-10,
     core_radius: float = 0.0,
     core_pressure: float = 0.0,
+    core_shape: str = "cusp",
     threads: int = 0,
     symbolic_reuse: int = 1,
     single_precision_solves: bool = True,
@@ -450,6 +457,7 @@ def particle_simulation(
         tolerance=tolerance,
         core_radius=core_radius,
         core_pressure=core_pressure,
+        core_shape=core_shape,
         symbolic_reuse=symbolic_reuse,
         single_precision_solves=single_precision_solves,
         single_precision_factor=single_precision_factor,

@@ -281,6 +281,13 @@ class StandingWave(FluidSceneSpec):
             help="pressure scale of the short-range repulsion, Pa (0: off)",
         )
         parser.add_argument(
+            "--core-shape",
+            choices=("cusp", "smooth"),
+            default="cusp",
+            help="profile of the short-range repulsion: (1 − r/r_c)⁴, a cone at r = 0, or "
+            "(1 − r²/r_c²)⁴, smooth there (cusp)",
+        )
+        parser.add_argument(
             "--preset",
             choices=tuple(PRESETS),
             default="paper",
@@ -322,6 +329,7 @@ class StandingWave(FluidSceneSpec):
             else str(args.relaxed_from),
             "core_radius": pick("core_radius"),
             "core_pressure": pick("core_pressure"),
+            "core_shape": getattr(args, "core_shape", "cusp"),
         }
 
     def build(
@@ -352,6 +360,7 @@ class StandingWave(FluidSceneSpec):
             relax_time=p.get("relax_time", 2.0),
             core_radius=p.get("core_radius", 0.0),
             core_pressure=p.get("core_pressure", 0.0),
+            core_shape=p.get("core_shape", "cusp"),
             relaxed_start=relaxed_start,
             relax_progress=progress,
             relaxed_from=p.get("relaxed_from"),

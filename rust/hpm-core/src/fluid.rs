@@ -134,12 +134,19 @@ impl PlanarWall {
 /// has `f'(0) = 0`, so the constraint force between two close particles vanishes with
 /// their distance. Being a term of the Lagrangian, it keeps energy, momentum and angular
 /// momentum.
+///
+/// With `smooth`, `φ(r) = P_c V̄ (1 − r²/r_c²)⁴` instead: a function of `r²`, so smooth at
+/// `r = 0` with a bounded `φ'(r)/r` (the transverse stiffness), where the default profile
+/// is a cone (`φ'(0) = −4 P_c/r_c`) whose transverse stiffness grows as `1/r`, which no
+/// time step resolves when a pair passes through coincidence (`docs/method.md`).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct CoreRepulsion {
     /// Radius `r_c`.
     pub radius: f64,
     /// Pressure scale `P_c`.
     pub pressure: f64,
+    /// The profile `(1 − r²/r_c²)⁴` instead of `(1 − r/r_c)⁴`.
+    pub smooth: bool,
 }
 
 impl CoreRepulsion {
@@ -148,6 +155,15 @@ impl CoreRepulsion {
     pub fn value_and_derivative(&self, r: f64) -> (f64, f64) {
         if r >= self.radius {
             return (0.0, 0.0);
+        }
+        if self.smooth {
+            let x = r / self.radius;
+            let s = 1.0 - x * x;
+            let s3 = s * s * s;
+            return (
+                self.pressure * s3 * s,
+                -8.0 * self.pressure * s3 * x / self.radius,
+            );
         }
         let s = 1.0 - r / self.radius;
         let s3 = s * s * s;

@@ -134,6 +134,8 @@ pub struct Config<const D: usize> {
     pub core_radius: f64,
     /// Pressure scale of the core repulsion (Pa in SI units; 0: off).
     pub core_pressure: f64,
+    /// The core's smooth profile `(1 − r²/r_c²)⁴` instead of `(1 − r/r_c)⁴`.
+    pub core_smooth: bool,
 }
 
 impl<const D: usize> Config<D> {
@@ -167,6 +169,7 @@ impl<const D: usize> Config<D> {
             threads: 0,
             core_radius: 0.0,
             core_pressure: 0.0,
+            core_smooth: false,
         }
     }
 
@@ -717,6 +720,7 @@ impl<const D: usize> Simulation<D> {
                 CoreRepulsion {
                     radius: config.core_radius * config.spacing,
                     pressure: config.core_pressure,
+                    smooth: config.core_smooth,
                 },
             ),
         };
@@ -1841,7 +1845,9 @@ impl<const D: usize> Simulation<D> {
         config.threads = 0;
         // Fields added after checkpoints were first written enter only off their defaults,
         // so that those checkpoints still resume.
-        let config = format!("{config:?}").replace(", single_precision_factor: false", "");
+        let config = format!("{config:?}")
+            .replace(", single_precision_factor: false", "")
+            .replace(", core_smooth: false", "");
         let m = &self.model;
         let text = format!(
             "{D}|{}|{}|{:?}|{:?}|{:?}|{:?}|{:?}|{:?}|{:?}",

@@ -236,7 +236,7 @@ fn jacobian_check<const D: usize>(walls: Vec<PlanarWall>, periodic: [bool; D]) {
 
 /// The core repulsion's force is minus the gradient of its energy (central differences),
 /// for fluid pairs, wall pairs and pairs across a periodic seam; it vanishes beyond `r_c`.
-fn core_gradient_check<const D: usize>() {
+fn core_gradient_check<const D: usize>(smooth: bool) {
     let dx = 0.1;
     let mut seed = 987u64;
     let mut rnd = || {
@@ -279,6 +279,7 @@ fn core_gradient_check<const D: usize>() {
     let core = CoreRepulsion {
         radius: 0.9 * dx,
         pressure: 250.0,
+        smooth,
     };
     let model = FluidModel {
         kernel: Kernel::<D>::new(KernelKind::WendlandC2, 1.5 * dx).unwrap(),
@@ -341,6 +342,7 @@ fn core_gradient_check<const D: usize>() {
     let off = CoreRepulsion {
         radius: 0.6 * dx,
         pressure: 0.0,
+        smooth,
     };
     assert_eq!(off.value_and_derivative(0.1 * dx), (0.0, 0.0));
     assert_eq!(core.value_and_derivative(0.9 * dx), (0.0, 0.0));
@@ -348,50 +350,157 @@ fn core_gradient_check<const D: usize>() {
 
 #[test]
 fn core_repulsion_force_is_the_exact_gradient_of_its_energy() {
-    core_gradient_check::<2>();
-    core_gradient_check::<3>();
+    for smooth in [false, true] {
+        core_gradient_check::<2>(smooth);
+        core_gradient_check::<3>(smooth);
+    }
+}
+
+/// Störmer–Verlet on two unit masses that feel only the core (radius 1, barrier 1), passing
+/// each other at an impact parameter of `b` core radii with four times the barrier's energy:
+/// the energy error left once the pair is out of the core again.
+fn core_encounter_energy_error(smooth: bool, b: f64, dt: f64) -> f64 {
+    let core = CoreRepulsion {
+        radius: 1.0,
+        pressure: 1.0,
+        smooth,
+    };
+    // The relative coordinate, with the reduced mass 1/2.
+    let mu: f64 = 0.5;
+    let speed = (2.0 * 4.0 / mu).sqrt();
+    let mut x = nalgebra::Vector2::new(-1.5, b);
+    let mut v = nalgebra::Vector2::new(speed, 0.0);
+    let force = |x: &nalgebra::Vector2<f64>| {
+        let r = x.norm();
+        let (_, dphi) = core.value_and_derivative(r);
+        if r > 0.0 {
+            -x * (dphi / r)
+        } else {
+            nalgebra::Vector2::zeros()
+        }
+    };
+    let energy = |x: &nalgebra::Vector2<f64>, v: &nalgebra::Vector2<f64>| {
+        0.5 * mu * v.norm_squared() + core.value_and_derivative(x.norm()).0
+    };
+    let e0 = energy(&x, &v);
+    let mut f = force(&x);
+    while x[0] < 0.0 || x.norm() < 1.5 {
+        v += f * (0.5 * dt / mu);
+        x += v * dt;
+        f = force(&x);
+        v += f * (0.5 * dt / mu);
+    }
+    (energy(&x, &v) - e0).abs()
 }
 
 #[test]
-fn core_repulsion_keeps_energy_and_momentum_and_parts_close_particles() {
-    // A spinning drop with one particle pushed up against its neighbour, inside r_c.
+fn the_smooth_core_keeps_energy_through_a_near_coincidence_and_the_cone_does_not() {
+    // 25 steps across the core's diameter at dt = 0.02, 100 at 0.005.
+    for dt in [0.02, 0.005] {
+        for b in [0.1, 1e-2, 1e-3, 1e-4] {
+            let smooth = core_encounter_energy_error(true, b, dt);
+            assert!(
+                smooth < 1e-4,
+                "smooth core: energy error {smooth} at b = {b}, dt = {dt}"
+            );
+        }
+        // The cone's force flips its direction within one step next to the axis: the pair
+        // leaves with an energy error of 1–20 % of the barrier, which a smaller step does not
+        // remove (0.22 at dt = 0.02, 0.013 at 0.005; 0.02 at 0.0025).
+        let cone = core_encounter_energy_error(false, 1e-4, dt);
+        assert!(cone > 0.01, "cone: energy error {cone} at dt = {dt}");
+    }
+}
+
+/// The spinning drop with a pair pushed to 0.3 dx (0.6 r_c), run for 0.1 s at `dt` with the
+/// smooth core: (largest energy error / initial kinetic energy, the pair's final distance / dx).
+fn smooth_core_drop(dt: f64) -> (f64, f64) {
     let dx = 0.05;
     let mut input = spinning_drop(6, dx);
     let n = input.positions.len();
     let (a, b) = (n / 2, n / 2 + 1);
     input.positions[b] = input.positions[a] + Vector::<2>::new(0.3 * dx, 0.0);
-    let mut cfg = Config::<2>::new(dx, 1e-3);
+    let mut cfg = Config::<2>::new(dx, dt);
     cfg.core_radius = 0.5;
     cfg.core_pressure = 2000.0;
+    cfg.core_smooth = true;
     cfg.threads = 2;
     let mut sim = Simulation::new(input, Domain::open(), cfg).unwrap();
-    let start = sim.positions();
-    let r0 = (start[b] - start[a]).norm();
-    sim.advance(100).unwrap();
+    sim.advance((0.1 / dt).round() as u64).unwrap();
     let h = sim.history();
-    let (first, last) = (&h[0], h.last().unwrap());
-    for k in 0..2 {
-        assert!((first.momentum[k] - last.momentum[k]).abs() < 1e-11);
+    let first = &h[0];
+    for d in h {
+        for k in 0..2 {
+            assert!((first.momentum[k] - d.momentum[k]).abs() < 1e-11);
+        }
+        assert!((first.angular_momentum[2] - d.angular_momentum[2]).abs() < 1e-11);
     }
-    assert!((first.angular_momentum[2] - last.angular_momentum[2]).abs() < 1e-11);
     let emax = h
         .iter()
         .map(|d| (d.e_total - first.e_total).abs())
         .fold(0.0, f64::max);
-    assert!(
-        emax < 1e-5 * first.e_kinetic,
-        "energy error {emax} of {}",
-        first.e_kinetic
-    );
-    // The core energy is part of the potential from the start.
-    assert!(first.e_potential > 0.0, "core energy {}", first.e_potential);
-    // Without the core the pair closes in further (to 0.23 dx); with it, it parts.
     let end = sim.positions();
-    let r1 = (end[b] - end[a]).norm();
+    (emax / first.e_kinetic, (end[b] - end[a]).norm() / dx)
+}
+
+#[test]
+fn the_smooth_core_keeps_energy_to_second_order_and_parts_close_particles() {
+    // At 0.6 r_c the smooth profile pushes 4.9 times harder than the cone (1.26 against
+    // 0.26 P_c/r_c), so its energy error at the same step is larger; it is a second-order
+    // error of a smooth Hamiltonian, which halving the step cuts fourfold.
+    let (e1, r1) = smooth_core_drop(1e-3);
+    let (e2, r2) = smooth_core_drop(5e-4);
+    assert!(e1 < 1e-4, "energy error {e1}");
     assert!(
-        r1 > 0.5 * dx && r1 > r0,
-        "the pair stayed at {r1} (from {r0})"
+        e2 > 0.15 * e1 && e2 < 0.35 * e1,
+        "energy error {e1} then {e2}"
     );
+    assert!(r1 > 0.5 && r2 > 0.5, "the pair stayed at {r1}, {r2} dx");
+}
+
+#[test]
+fn core_repulsion_keeps_energy_and_momentum_and_parts_close_particles() {
+    // A spinning drop with one particle pushed up against its neighbour, inside r_c (the
+    // cone; the smooth profile has its own test).
+    let dx = 0.05;
+    {
+        let mut input = spinning_drop(6, dx);
+        let n = input.positions.len();
+        let (a, b) = (n / 2, n / 2 + 1);
+        input.positions[b] = input.positions[a] + Vector::<2>::new(0.3 * dx, 0.0);
+        let mut cfg = Config::<2>::new(dx, 1e-3);
+        cfg.core_radius = 0.5;
+        cfg.core_pressure = 2000.0;
+        cfg.threads = 2;
+        let mut sim = Simulation::new(input, Domain::open(), cfg).unwrap();
+        let start = sim.positions();
+        let r0 = (start[b] - start[a]).norm();
+        sim.advance(100).unwrap();
+        let h = sim.history();
+        let (first, last) = (&h[0], h.last().unwrap());
+        for k in 0..2 {
+            assert!((first.momentum[k] - last.momentum[k]).abs() < 1e-11);
+        }
+        assert!((first.angular_momentum[2] - last.angular_momentum[2]).abs() < 1e-11);
+        let emax = h
+            .iter()
+            .map(|d| (d.e_total - first.e_total).abs())
+            .fold(0.0, f64::max);
+        assert!(
+            emax < 1e-5 * first.e_kinetic,
+            "energy error {emax} of {}",
+            first.e_kinetic
+        );
+        // The core energy is part of the potential from the start.
+        assert!(first.e_potential > 0.0, "core energy {}", first.e_potential);
+        // Without the core the pair closes in further (to 0.23 dx); with it, it parts.
+        let end = sim.positions();
+        let r1 = (end[b] - end[a]).norm();
+        assert!(
+            r1 > 0.5 * dx && r1 > r0,
+            "the pair stayed at {r1} (from {r0})"
+        );
+    }
     let mut cfg = Config::<2>::new(dx, 1e-3);
     cfg.core_radius = 0.5;
     cfg.core_pressure = 0.0;

@@ -210,6 +210,15 @@ fn build<const D: usize>(
     cfg.integrator = Integrator::parse(&config.integrator).map_err(to_py)?;
     cfg.core_radius = config.core_radius;
     cfg.core_pressure = config.core_pressure;
+    cfg.core_smooth = match config.core_shape.as_str() {
+        "cusp" => false,
+        "smooth" => true,
+        other => {
+            return Err(PyValueError::new_err(format!(
+                "core_shape must be 'cusp' or 'smooth', got {other:?}"
+            )))
+        }
+    };
     cfg.symbolic_reuse = config.symbolic_reuse;
     cfg.single_precision_solves = config.single_precision_solves;
     cfg.single_precision_factor = config.single_precision_factor;
@@ -240,6 +249,7 @@ struct ConfigArgs {
     integrator: String,
     core_radius: f64,
     core_pressure: f64,
+    core_shape: String,
     symbolic_reuse: u64,
     single_precision_solves: bool,
     single_precision_factor: bool,
@@ -441,6 +451,7 @@ impl Simulation {
         rest_density=None, linear_solver="cholesky".to_string(), skin=0.3, threads=0,
         volumes=None, planar_walls=None, integrator="rattle".to_string(),
         ordering="nested-dissection".to_string(), core_radius=0.0, core_pressure=0.0,
+        core_shape="cusp".to_string(),
         symbolic_reuse=1, single_precision_solves=true, single_precision_factor=false,
         refactor_newton=0
     ))]
@@ -472,6 +483,7 @@ impl Simulation {
         ordering: String,
         core_radius: f64,
         core_pressure: f64,
+        core_shape: String,
         symbolic_reuse: u64,
         single_precision_solves: bool,
         single_precision_factor: bool,
@@ -534,6 +546,7 @@ impl Simulation {
             integrator,
             core_radius,
             core_pressure,
+            core_shape,
             symbolic_reuse,
             single_precision_solves,
             single_precision_factor,
@@ -768,6 +781,7 @@ impl Simulation {
             d.set_item("integrator", c.integrator.name())?;
             d.set_item("core_radius", c.core_radius)?;
             d.set_item("core_pressure", c.core_pressure)?;
+            d.set_item("core_shape", if c.core_smooth { "smooth" } else { "cusp" })?;
             d.set_item("skin", c.skin)?;
             d.set_item("symbolic_reuse", c.symbolic_reuse)?;
             d.set_item("single_precision_solves", c.single_precision_solves)?;
