@@ -3,7 +3,7 @@ diagnostic script, not a test.
 
     python benches/energy_jumps.py RUN_FOLDER FIRST LAST [--threshold 1.5e-5] [--threads 1]
 
-RUN_FOLDER is an `hpm-rs run standing-wave` folder (its `checkpoint.npz` gives the
+RUN_FOLDER is an `hpm-rs run standing-wave` folder (its `summary.json` gives the
 parameters; with `--lattice relaxed` its `relaxed_start.npz` is copied to a temporary folder
 first, so it is never rewritten). The run is replayed from its start, which gives the same
 trajectory bit for bit for any thread count, to step FIRST; then each step to LAST is taken
@@ -35,8 +35,7 @@ def main() -> int:
     parser.add_argument("--threads", type=int, default=1)
     args = parser.parse_args()
     catalog.load()
-    with np.load(args.folder / "checkpoint.npz") as z:
-        params = dict(json.loads(str(z["meta"]))["parameters"])
+    params = dict(json.loads((args.folder / "summary.json").read_text())["parameters"])
     params["threads"] = args.threads
     tmp = Path(tempfile.mkdtemp())
     kept = args.folder / "relaxed_start.npz"
