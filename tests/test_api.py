@@ -357,27 +357,10 @@ def test_the_core_shape_reaches_the_solver_and_changes_only_a_close_pair() -> No
     np.testing.assert_array_equal(runs["cusp"], runs["smooth"])
     # ...and a pair pushed inside the core feels the profile: the cone pushes harder there.
     energy = {}
+    q = np.array(standing_wave_simulation(spacing=0.1, dt=4e-3).positions)
+    q[1] = q[0] + [0.01, 0.0]
     for shape in ("cusp", "smooth"):
-        sim = standing_wave_simulation(
-            spacing=0.1, dt=4e-3, core_radius=0.5, core_pressure=1e3, core_shape=shape
-        )
-        q = np.array(sim.positions)
-        q[1] = q[0] + [0.01, 0.0]
-        moved = _core.Simulation(
-            q,
-            np.zeros_like(q),
-            sim.masses,
-            sim.kinds,
-            dt=4e-3,
-            spacing=0.1,
-            box_lo=sim.info()["box_lo"],
-            box_hi=sim.info()["box_hi"],
-            periodic=[True, False],
-            planar_walls=[(1, -1.0, -1, 3)],
-            core_radius=0.5,
-            core_pressure=1e3,
-            core_shape=shape,
-        )
+        moved = _coarse_wave(q, core_radius=0.5, core_pressure=1e3, core_shape=shape)
         energy[shape] = moved.diagnostics()["e_potential"][0]
     # At r = 0.2 r_c: (1 − 0.2)⁴ = 0.41 against (1 − 0.04)⁴ = 0.85 of the barrier, per pair.
     assert energy["smooth"] > energy["cusp"]

@@ -412,9 +412,11 @@ fn the_smooth_core_keeps_energy_through_a_near_coincidence_and_the_cone_does_not
     }
 }
 
-/// The spinning drop with a pair pushed to 0.3 dx (0.6 r_c), run for 0.1 s at `dt` with the
-/// smooth core: (largest energy error / initial kinetic energy, the pair's final distance / dx).
-fn smooth_core_drop(dt: f64) -> (f64, f64) {
+/// The spinning drop with a pair pushed to 0.3 dx (0.6 r_c) and a core of either profile, run
+/// for 0.1 s at `dt`: (largest energy error / initial kinetic energy, the pair's final
+/// distance / dx, the initial potential energy). Momentum and angular momentum are checked
+/// at every step.
+fn core_drop(smooth: bool, dt: f64) -> (f64, f64, f64) {
     let dx = 0.05;
     let mut input = spinning_drop(6, dx);
     let n = input.positions.len();
@@ -423,7 +425,7 @@ fn smooth_core_drop(dt: f64) -> (f64, f64) {
     let mut cfg = Config::<2>::new(dx, dt);
     cfg.core_radius = 0.5;
     cfg.core_pressure = 2000.0;
-    cfg.core_smooth = true;
+    cfg.core_smooth = smooth;
     cfg.threads = 2;
     let mut sim = Simulation::new(input, Domain::open(), cfg).unwrap();
     sim.advance((0.1 / dt).round() as u64).unwrap();
@@ -440,7 +442,11 @@ fn smooth_core_drop(dt: f64) -> (f64, f64) {
         .map(|d| (d.e_total - first.e_total).abs())
         .fold(0.0, f64::max);
     let end = sim.positions();
-    (emax / first.e_kinetic, (end[b] - end[a]).norm() / dx)
+    (
+        emax / first.e_kinetic,
+        (end[b] - end[a]).norm() / dx,
+        first.e_potential,
+    )
 }
 
 #[test]
@@ -448,8 +454,8 @@ fn the_smooth_core_keeps_energy_to_second_order_and_parts_close_particles() {
     // At 0.6 r_c the smooth profile pushes 4.9 times harder than the cone (1.26 against
     // 0.26 P_c/r_c), so its energy error at the same step is larger; it is a second-order
     // error of a smooth Hamiltonian, which halving the step cuts fourfold.
-    let (e1, r1) = smooth_core_drop(1e-3);
-    let (e2, r2) = smooth_core_drop(5e-4);
+    let (e1, r1, _) = core_drop(true, 1e-3);
+    let (e2, r2, _) = core_drop(true, 5e-4);
     assert!(e1 < 1e-4, "energy error {e1}");
     assert!(
         e2 > 0.15 * e1 && e2 < 0.35 * e1,
@@ -460,47 +466,15 @@ fn the_smooth_core_keeps_energy_to_second_order_and_parts_close_particles() {
 
 #[test]
 fn core_repulsion_keeps_energy_and_momentum_and_parts_close_particles() {
-    // A spinning drop with one particle pushed up against its neighbour, inside r_c (the
-    // cone; the smooth profile has its own test).
+    // A spinning drop with one particle pushed up against its neighbour, inside r_c, with
+    // the cone (the smooth profile has its own test).
+    let (emax, r1, e_potential) = core_drop(false, 1e-3);
+    assert!(emax < 1e-5, "energy error {emax} of the kinetic energy");
+    // The core energy is part of the potential from the start.
+    assert!(e_potential > 0.0, "core energy {e_potential}");
+    // Without the core the pair closes in further (to 0.23 dx); with it, it parts.
+    assert!(r1 > 0.5, "the pair stayed at {r1} dx (from 0.3 dx)");
     let dx = 0.05;
-    {
-        let mut input = spinning_drop(6, dx);
-        let n = input.positions.len();
-        let (a, b) = (n / 2, n / 2 + 1);
-        input.positions[b] = input.positions[a] + Vector::<2>::new(0.3 * dx, 0.0);
-        let mut cfg = Config::<2>::new(dx, 1e-3);
-        cfg.core_radius = 0.5;
-        cfg.core_pressure = 2000.0;
-        cfg.threads = 2;
-        let mut sim = Simulation::new(input, Domain::open(), cfg).unwrap();
-        let start = sim.positions();
-        let r0 = (start[b] - start[a]).norm();
-        sim.advance(100).unwrap();
-        let h = sim.history();
-        let (first, last) = (&h[0], h.last().unwrap());
-        for k in 0..2 {
-            assert!((first.momentum[k] - last.momentum[k]).abs() < 1e-11);
-        }
-        assert!((first.angular_momentum[2] - last.angular_momentum[2]).abs() < 1e-11);
-        let emax = h
-            .iter()
-            .map(|d| (d.e_total - first.e_total).abs())
-            .fold(0.0, f64::max);
-        assert!(
-            emax < 1e-5 * first.e_kinetic,
-            "energy error {emax} of {}",
-            first.e_kinetic
-        );
-        // The core energy is part of the potential from the start.
-        assert!(first.e_potential > 0.0, "core energy {}", first.e_potential);
-        // Without the core the pair closes in further (to 0.23 dx); with it, it parts.
-        let end = sim.positions();
-        let r1 = (end[b] - end[a]).norm();
-        assert!(
-            r1 > 0.5 * dx && r1 > r0,
-            "the pair stayed at {r1} (from {r0})"
-        );
-    }
     let mut cfg = Config::<2>::new(dx, 1e-3);
     cfg.core_radius = 0.5;
     cfg.core_pressure = 0.0;
