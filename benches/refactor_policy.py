@@ -51,8 +51,12 @@ def main() -> int:
         "core_pressure": preset["core_pressure"],
         "threads": args.threads,
     }
-    precision = solve_options({"solve_precision": args.solve_precision})
-    del precision["skin"], precision["refactor_newton"]
+    # Only the precision flags: the skin stays the function's default, the policy varies below.
+    precision = {
+        k: v
+        for k, v in solve_options({"solve_precision": args.solve_precision}).items()
+        if k.startswith("single_precision")
+    }
     if args.relaxed_from is not None:
         source = args.relaxed_from
         relax_time = 2.0  # the scenes' default, which the preset's runs use
