@@ -536,3 +536,46 @@ def test_solve_precision_and_symbolic_reuse_change_the_cost_not_the_trajectory()
     assert np.abs(q1 - q0).max() < 1e-6 * 0.1
     with pytest.raises(OverflowError):
         _make(symbolic_reuse=-1)
+
+
+def test_newton_matrix_is_g_m_inverse_g_transpose_from_finite_differences() -> None:
+    # A drop with a row of wall particles below it, shuffled so that walls and fluid
+    # interleave in the user's arrays: the rows must follow the fluid particles' order.
+    d = _drop(n=3)
+    walls = np.column_stack([np.arange(-4, 5) * 0.1, np.full(9, -0.4)])
+    q = np.vstack([d["positions"], walls])
+    kinds = np.concatenate([d["kinds"], np.ones(len(walls), dtype=np.int64)])
+    masses = np.full(len(q), 1000 * 0.01)
+    perm = np.random.default_rng(3).permutation(len(q))
+    q, kinds, masses = q[perm], kinds[perm], masses[perm]
+    fluid = np.flatnonzero(kinds == 0)
+
+    def make(positions: np.ndarray) -> _core.Simulation:
+        return _core.Simulation(
+            positions, np.zeros_like(positions), masses, kinds, dt=1e-3, spacing=0.1
+        )
+
+    sim = make(q)
+    indptr, indices, data = sim.newton_matrix()
+    nf = len(fluid)
+    assert indptr.shape == (nf + 1,) and indptr[-1] == len(indices) == len(data)
+    a = np.zeros((nf, nf))
+    for r in range(nf):
+        cols = indices[indptr[r] : indptr[r + 1]]
+        assert np.all(np.diff(cols) > 0)
+        a[r, cols] = data[indptr[r] : indptr[r + 1]]
+    # g_i = V_i (1 - rho0_i / rho_i) with V_i = dx^2: dg_i/dq = V_i rho0_i / rho_i^2 drho_i/dq.
+    rho = sim.density[fluid]
+    c = 0.01 * sim.rest_density[fluid] / rho**2
+    h = 1e-6
+    g = np.zeros((nf, 2 * nf))
+    for col, p in enumerate(fluid):
+        for k in range(2):
+            up, down = q.copy(), q.copy()
+            up[p, k] += h
+            down[p, k] -= h
+            g[:, 2 * col + k] = c * (make(up).density[fluid] - make(down).density[fluid]) / (2 * h)
+    expected = g @ np.diag(np.repeat(1 / masses[fluid], 2)) @ g.T
+    assert np.abs(expected).max() > 0
+    np.testing.assert_allclose(a, expected, rtol=0, atol=1e-7 * np.abs(expected).max())
+    np.testing.assert_array_equal(a, a.T)

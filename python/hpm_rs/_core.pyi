@@ -128,6 +128,12 @@ class Simulation:
         """Negate every momentum (time reversal: stepping on retraces the trajectory)."""
     def colour(self, points: ArrayLike) -> NDArray[np.float64]:
         """Kernel-smoothed fluid volume fraction ``sum_j V_j f(|x - q_j|)`` at ``points``."""
+    def newton_matrix(self) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64]]:
+        """The Newton matrix ``A = G M^-1 G^T`` (``G = dg/dq``; RATTLE solves with
+        ``dt^2/2 A``) at the current configuration, as ``(indptr, indices, data)`` of a full
+        symmetric CSR matrix, e.g. ``scipy.sparse.csr_matrix((data, indices, indptr))``.
+        Row ``r`` is the ``r``-th fluid particle in the order of the constructor's arrays.
+        An inactive constraint (unilateral modes) has an identity row and column."""
     def diagnostics(self) -> dict[str, NDArray[np.float64]]:
         """Per-step history since the start (or the last ``clear_diagnostics``)."""
     def last_diagnostics(self) -> dict[str, float]: ...

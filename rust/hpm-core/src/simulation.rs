@@ -2055,6 +2055,23 @@ impl<const D: usize> Simulation<D> {
     pub fn domain(&self) -> &Domain<D> {
         &self.model.domain
     }
+    /// The Newton matrix `A = G M⁻¹ Gᵀ` at the current configuration (`G = ∂g/∂q`, the
+    /// RATTLE steps solve with `Δt²/2 A`), assembled exactly as the factor's is, with
+    /// every pair inside the support: its lower triangle by columns, fluid particles in
+    /// internal order ([`Self::order`]). An inactive constraint (unilateral modes) has an
+    /// identity row and column. For inspection and validation; stepping never calls it.
+    pub fn newton_matrix(&self) -> SymmetricMatrix {
+        let mut a = newton_pattern(&self.nl, &self.geom, self.model.n_mobile);
+        assemble_newton_matrix(
+            &self.model,
+            &self.nl,
+            &self.geom,
+            &self.dynamics.active,
+            &mut a,
+        );
+        a
+    }
+
     /// (rows, stored entries of `A`, entries of its Cholesky factor) of the last factorisation.
     pub fn matrix_stats(&self) -> (usize, usize, usize) {
         match &self.precond {

@@ -17,7 +17,7 @@ use numpy::{
 use pyo3::create_exception;
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
-use pyo3::types::PyDict;
+use pyo3::types::{PyDict, PyTuple};
 
 create_exception!(
     _core,
@@ -53,6 +53,51 @@ fn to_py(e: HpmError) -> PyErr {
         HpmError::NonFinite { .. } => NonFiniteError::new_err(msg),
         HpmError::Geometry(_) => SimulationError::new_err(msg),
     }
+}
+
+/// A symmetric matrix stored as its lower triangle over the fluid particles in internal
+/// order, as a full CSR matrix whose row `r` is the `r`-th fluid particle in user order.
+fn full_csr_user_order(
+    a: &hpm_core::solver::SymmetricMatrix,
+    order: &[usize],
+    n_fluid: usize,
+) -> (Vec<i64>, Vec<i64>, Vec<f64>) {
+    // Internal fluid index → rank among the fluid particles in user order.
+    let mut users: Vec<(usize, usize)> = order[..n_fluid]
+        .iter()
+        .enumerate()
+        .map(|(k, &u)| (u, k))
+        .collect();
+    users.sort_unstable();
+    let mut rank = vec![0usize; n_fluid];
+    for (r, &(_, k)) in users.iter().enumerate() {
+        rank[k] = r;
+    }
+    let mut rows: Vec<Vec<(i64, f64)>> = vec![Vec::new(); n_fluid];
+    for col in 0..a.n {
+        for s in a.col_ptr[col]..a.col_ptr[col + 1] {
+            let row = a.row_idx[s];
+            let v = a.values[s];
+            let (rr, rc) = (rank[row], rank[col]);
+            rows[rr].push((rc as i64, v));
+            if row != col {
+                rows[rc].push((rr as i64, v));
+            }
+        }
+    }
+    let mut indptr = Vec::with_capacity(n_fluid + 1);
+    let mut indices = Vec::with_capacity(2 * a.nnz());
+    let mut data = Vec::with_capacity(2 * a.nnz());
+    indptr.push(0i64);
+    for mut r in rows {
+        r.sort_unstable_by_key(|&(c, _)| c);
+        for (c, v) in r {
+            indices.push(c);
+            data.push(v);
+        }
+        indptr.push(indices.len() as i64);
+    }
+    (indptr, indices, data)
 }
 
 enum Inner {
@@ -730,6 +775,21 @@ impl Simulation {
                 Ok(py.detach(|| s.colour(&p)).map_err(to_py)?.into_pyarray(py))
             }
         }
+    }
+
+    /// The Newton matrix `A = G M⁻¹ Gᵀ` at the current configuration as the three arrays
+    /// `(indptr, indices, data)` of a full symmetric CSR matrix; row `r` is the `r`-th
+    /// fluid particle in the order of the arrays given to the constructor.
+    fn newton_matrix<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
+        let (indptr, indices, data) = with_sim!(self, s => {
+            py.detach(|| full_csr_user_order(&s.newton_matrix(), s.order(), s.n_fluid()))
+        });
+        (
+            indptr.into_pyarray(py),
+            indices.into_pyarray(py),
+            data.into_pyarray(py),
+        )
+            .into_pyobject(py)
     }
 
     fn diagnostics<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
