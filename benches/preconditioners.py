@@ -50,9 +50,8 @@ def simulation(args: argparse.Namespace) -> tuple[Any, str]:
     folder = Path(args.run)
     params = json.loads((folder / "summary.json").read_text())["parameters"]
     with tempfile.TemporaryDirectory() as tmp:
-        for name in ("relaxed_start.npz",):
-            if (folder / name).exists():
-                shutil.copy(folder / name, tmp)
+        if (folder / "relaxed_start.npz").exists():
+            shutil.copy(folder / "relaxed_start.npz", tmp)
         sim = StandingWave().build_in(params, Path(tmp))
     where = "t = 0"
     if not args.start:
