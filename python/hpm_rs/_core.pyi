@@ -201,7 +201,9 @@ class ElasticSimulation:
         walls: Sequence[tuple[Sequence[float], float]] | None = None,
         tolerance: float = 1e-10,
         max_newton: int = 50,
-        exact_newton_after: int = 8,
+        exact_newton_after: int = 10,
+        integrator: str = "rattle",
+        anderson: int = 4,
         threads: int = 0,
     ) -> None: ...
     @property

@@ -1,25 +1,30 @@
 //! # hpm-core
 //!
 //! The Hamiltonian particle method of Suzuki & Koshizuka for incompressible free-surface
-//! fluids: a discrete Lagrangian with holonomic density constraints, integrated by RATTLE
-//! with Newton–Raphson on sparse faer factorisations. One code path for 2D and 3D
-//! (const generic `D`).
+//! fluids and nonlinear elastic solids. A *system* (a discrete Lagrangian: potential,
+//! constraints and their Jacobian, [`system`]) is advanced by one *integrator*
+//! (Störmer–Verlet, RATTLE with Newton–Raphson, their compositions, [`integrate`]) that
+//! asks a *linear solver* ([`linalg`]) for `G M⁻¹ Gᵀ x = b`. One code path for 2D and 3D
+//! (const generic `D`). See `docs/architecture.md`.
 
 // Index loops over several parallel particle arrays read best as they are.
 #![allow(clippy::needless_range_loop)]
 
 pub mod diagnostics;
 pub mod domain;
-pub mod elastic;
 pub mod error;
-pub mod fluid;
+pub mod geometry;
+pub mod integrate;
 pub mod kernel;
-pub mod neighbors;
-pub mod ordering;
+pub mod linalg;
 pub mod scenes;
 pub mod simulation;
-pub mod solver;
-pub mod treesolve;
+pub mod state;
+pub mod system;
+
+pub use geometry::{neighbors, ordering};
+pub use linalg as solver;
+pub use system::{elastic, fluid};
 
 /// A point or vector in `D` dimensions.
 pub type Vector<const D: usize> = nalgebra::SVector<f64, D>;
@@ -27,8 +32,10 @@ pub type Vector<const D: usize> = nalgebra::SVector<f64, D>;
 pub use diagnostics::{PhaseTimers, StepDiagnostics};
 pub use domain::Domain;
 pub use error::{HpmError, Result};
+pub use integrate::{Integrator, SolverOptions};
 pub use kernel::{Kernel, KernelKind};
 pub use simulation::{
-    Checkpoint, Config, FactorCheckpoint, FreeSurface, Integrator, Kind, ParticleInput, Simulation,
+    Checkpoint, Config, FactorCheckpoint, FreeSurface, Kind, ParticleInput, Simulation,
 };
 pub use solver::{FactorOrdering, LinearSolverKind};
+pub use state::State;

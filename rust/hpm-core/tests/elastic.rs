@@ -349,7 +349,7 @@ fn energy_error_is_second_order_in_dt() {
 fn incompressible_material_keeps_j_at_one_every_step() {
     let mut sim = spinning::<2>(MaterialKind::IncompressibleNeoHookean, 8, 2e-5);
     assert!(sim.has_constraints());
-    let tol = sim.config().tolerance;
+    let tol = sim.config().solver.tolerance;
     sim.run(150).unwrap();
     for d in sim.history() {
         assert!(
@@ -523,7 +523,7 @@ fn exact_newton_fallback_converges_to_the_same_solution() {
             Vector::<2>::new(-40.0 * x[1] + 8.0 * x[0], 40.0 * x[0])
         });
         let mut cfg = ElasticConfig::<2>::new(dx, 2e-4);
-        cfg.exact_newton_after = after;
+        cfg.solver.exact_newton_after = after;
         cfg.threads = 1;
         let mut sim =
             ElasticSimulation::new(inp, material(MaterialKind::IncompressibleNeoHookean), cfg)

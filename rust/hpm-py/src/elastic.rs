@@ -6,7 +6,7 @@ use hpm_core::elastic::{
     BodyInput, ElasticConfig, ElasticDiagnostics, ElasticSimulation as Core, ElasticState,
     Material, MaterialKind, Wall,
 };
-use hpm_core::{KernelKind, Vector};
+use hpm_core::{Integrator, KernelKind, Vector};
 use numpy::{
     AllowTypeChange, IntoPyArray, PyArray1, PyArray2, PyArray3, PyArrayLike1, PyArrayLike2,
     PyArrayMethods, PyUntypedArrayMethods,
@@ -61,6 +61,8 @@ struct Args {
     tolerance: f64,
     max_newton: usize,
     exact_newton_after: usize,
+    integrator: Integrator,
+    anderson: usize,
     threads: usize,
 }
 
@@ -87,9 +89,11 @@ fn build<const D: usize>(
     cfg.hourglass = a.hourglass;
     cfg.contact_stiffness = a.contact_stiffness;
     cfg.contact_distance = a.contact_distance;
-    cfg.tolerance = a.tolerance;
-    cfg.max_newton = a.max_newton;
-    cfg.exact_newton_after = a.exact_newton_after;
+    cfg.solver.tolerance = a.tolerance;
+    cfg.solver.max_newton = a.max_newton;
+    cfg.solver.exact_newton_after = a.exact_newton_after;
+    cfg.solver.integrator = a.integrator;
+    cfg.solver.anderson = a.anderson;
     cfg.threads = a.threads;
     for (w, (normal, offset)) in a.walls.into_iter().enumerate() {
         if normal.len() != D {
@@ -174,7 +178,13 @@ fn state_dict<'py, const D: usize>(py: Python<'py>, sim: &Core<D>) -> PyResult<B
     d.set_item("fingerprint", fingerprint(sim).into_pyarray(py))?;
     d.set_item("positions", vec2d(py, &s.q)?)?;
     d.set_item("momenta", vec2d(py, &s.p)?)?;
-    d.set_item("multipliers", s.lambda.clone().into_pyarray(py))?;
+    d.set_item("multipliers", s.lambda_half.clone().into_pyarray(py))?;
+    d.set_item(
+        "multipliers_prev",
+        s.lambda_half_prev.clone().into_pyarray(py),
+    )?;
+    d.set_item("pressure", s.pressure.clone().into_pyarray(py))?;
+    d.set_item("pressure_prev", s.pressure_prev.clone().into_pyarray(py))?;
     d.set_item("step_count", s.step)?;
     d.set_item("time", s.time)?;
     Ok(d)
@@ -198,11 +208,26 @@ fn load<const D: usize>(sim: &mut Core<D>, d: &Bound<'_, PyDict>) -> PyResult<()
     let n = sim.n_particles();
     let q: PyArrayLike2<'_, f64, AllowTypeChange> = get("positions")?.extract()?;
     let p: PyArrayLike2<'_, f64, AllowTypeChange> = get("momenta")?.extract()?;
-    let lam: PyArrayLike1<'_, f64, AllowTypeChange> = get("multipliers")?.extract()?;
+    let vector = |k: &str| -> PyResult<Vec<f64>> {
+        let v: PyArrayLike1<'_, f64, AllowTypeChange> = get(k)?.extract()?;
+        Ok(v.as_array().iter().copied().collect())
+    };
+    let lambda = vector("multipliers")?;
+    // States written before the multipliers' history was kept start it from the last one.
+    let or_last = |k: &str| -> PyResult<Vec<f64>> {
+        match d.get_item(k)? {
+            Some(_) => vector(k),
+            None => Ok(lambda.clone()),
+        }
+    };
     let state = ElasticState {
         q: rows::<D>(&q, "state positions", Some(n))?,
         p: rows::<D>(&p, "state momenta", Some(n))?,
-        lambda: lam.as_array().iter().copied().collect(),
+        lambda_half_prev: or_last("multipliers_prev")?,
+        pressure: or_last("pressure")?,
+        pressure_prev: or_last("pressure_prev")?,
+        active: vec![true; lambda.len()],
+        lambda_half: lambda,
         step: get("step_count")?.extract()?,
         time: get("time")?.extract()?,
     };
@@ -216,8 +241,8 @@ impl ElasticSimulation {
         positions, velocities, masses, *, dt, spacing, material="neo_hookean".to_string(),
         density, youngs_modulus, poisson_ratio, body=None, prescribed=None, gravity=None,
         support=2.5, kernel="wendland_c2".to_string(), hourglass=0.1, contact_stiffness=None,
-        contact_distance=1.0, walls=None, tolerance=1e-10, max_newton=50, exact_newton_after=8,
-        threads=0
+        contact_distance=1.0, walls=None, tolerance=1e-10, max_newton=50, exact_newton_after=10,
+        integrator="rattle".to_string(), anderson=4, threads=0
     ))]
     #[allow(clippy::too_many_arguments)]
     fn new(
@@ -242,6 +267,8 @@ impl ElasticSimulation {
         tolerance: f64,
         max_newton: usize,
         exact_newton_after: usize,
+        integrator: String,
+        anderson: usize,
         threads: usize,
     ) -> PyResult<Self> {
         let positions: PyArrayLike2<'_, f64, AllowTypeChange> =
@@ -316,6 +343,8 @@ impl ElasticSimulation {
             tolerance,
             max_newton,
             exact_newton_after,
+            integrator: Integrator::parse(&integrator).map_err(to_py)?,
+            anderson,
             threads,
         };
         let inner = match shape.get(1) {
@@ -515,9 +544,11 @@ impl ElasticSimulation {
             d.set_item("contact_distance", c.contact_distance)?;
             d.set_item("contact_stiffness", c.contact_stiffness.unwrap_or(m.youngs_modulus))?;
             d.set_item("n_walls", c.walls.len())?;
-            d.set_item("tolerance", c.tolerance)?;
-            d.set_item("max_newton", c.max_newton)?;
-            d.set_item("exact_newton_after", c.exact_newton_after)?;
+            d.set_item("tolerance", c.solver.tolerance)?;
+            d.set_item("max_newton", c.solver.max_newton)?;
+            d.set_item("exact_newton_after", c.solver.exact_newton_after)?;
+            d.set_item("integrator", c.solver.integrator.name())?;
+            d.set_item("anderson", c.solver.anderson)?;
             d.set_item("threads", c.threads)?;
             d.set_item("n_particles", s.n_particles())?;
             d.set_item("reference_pairs", s.reference_pairs())?;

@@ -215,7 +215,7 @@ mod tests {
         (col_ptr, row_idx, pts)
     }
 
-    fn laplacian_like(col_ptr: &[usize], row_idx: &[usize]) -> crate::solver::SymmetricMatrix {
+    fn laplacian_like(col_ptr: &[usize], row_idx: &[usize]) -> crate::linalg::SymmetricMatrix {
         let n = col_ptr.len() - 1;
         // Diagonally dominant: the diagonal is one more than the row's off-diagonal count.
         let mut degree = vec![1.0; n];
@@ -229,7 +229,7 @@ mod tests {
         for c in 0..n {
             values[col_ptr[c]] = degree[c];
         }
-        crate::solver::SymmetricMatrix {
+        crate::linalg::SymmetricMatrix {
             n,
             col_ptr: col_ptr.to_vec(),
             row_idx: row_idx.to_vec(),
@@ -240,7 +240,7 @@ mod tests {
 
     #[test]
     fn nested_dissection_beats_amd_and_the_band_on_a_wide_stencil() {
-        use crate::solver::Cholesky;
+        use crate::linalg::Cholesky;
         use faer::Par;
         let m = 120;
         let n = m * m;

@@ -12,9 +12,9 @@
 //! the rest are fixed wall particles that only enter the densities.
 
 use crate::domain::Domain;
+use crate::geometry::neighbors::NeighborList;
 use crate::kernel::Kernel;
-use crate::neighbors::NeighborList;
-use crate::solver::SymmetricMatrix;
+use crate::linalg::SymmetricMatrix;
 
 use crate::Vector;
 use rayon::prelude::*;

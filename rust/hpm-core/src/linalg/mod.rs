@@ -5,13 +5,18 @@
 //! - [`Cholesky`]: faer's sparse `LLᵀ` (AMD or a given ordering, e.g. geometric nested
 //!   dissection; simplicial or supernodal chosen by faer), with the symbolic analysis done
 //!   once per sparsity pattern and only the numeric factorisation repeated; supernodal
-//!   factors are solved with tree-parallel triangular solves ([`crate::treesolve`]);
+//!   factors are solved with tree-parallel triangular solves ([`crate::linalg::treesolve`]);
 //! - [`Pcg`]: preconditioned conjugate gradients on a matrix-free operator with
 //!   deterministic (fixed-order) reductions; preconditioned by a lagged Cholesky factor
 //!   or by the diagonal.
 
+pub mod constraint;
+pub mod treesolve;
+
+pub use constraint::ConstraintSolver;
+
 use crate::error::HpmError;
-use crate::treesolve::TreeSolve;
+use crate::linalg::treesolve::TreeSolve;
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::llt::factor::LltRegularization;
 use faer::perm::PermRef;

@@ -1006,8 +1006,8 @@ fn run_pieces<T: Send, F>(
 
 #[cfg(test)]
 mod tests {
-    use crate::ordering::{nested_dissection, DEFAULT_LEAF};
-    use crate::solver::{Cholesky, SymmetricMatrix};
+    use crate::geometry::ordering::{nested_dissection, DEFAULT_LEAF};
+    use crate::linalg::{Cholesky, SymmetricMatrix};
     use crate::Vector;
     use faer::Par;
 

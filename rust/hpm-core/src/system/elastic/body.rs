@@ -15,8 +15,8 @@
 use super::material::{inverse, Mat};
 use crate::domain::Domain;
 use crate::error::{invalid, HpmError, Result};
+use crate::geometry::neighbors::NeighborList;
 use crate::kernel::Kernel;
-use crate::neighbors::NeighborList;
 use crate::Vector;
 use rayon::prelude::*;
 

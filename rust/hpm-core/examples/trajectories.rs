@@ -1,0 +1,218 @@
+//! Trajectories and step rates of three reference runs, for checking that a change to the
+//! core keeps the physics (same trajectories to round-off) and the speed:
+//!
+//! `cargo run --release --example trajectories -- OUT_DIR [THREADS] [WAVE_STEPS]`
+//!
+//! - `wave`: the paper's case (dx 0.01, dt 1e-3, support 2.5, planar bottom wall, the
+//!   scenes' single-precision factor), `WAVE_STEPS` steps (default 200);
+//! - `plate`: a compressible neo-Hookean cantilever (L 0.2 m, H 0.02 m, dx 2 mm, clamped
+//!   over x < 0) in its first bending mode, 1 s;
+//! - `block`: an incompressible neo-Hookean block set stretching (a divergence-free
+//!   velocity), 400 steps.
+//!
+//! Each run writes `NAME.bin` (positions then momenta as little-endian f64) and prints
+//! its steps per second; `compare` mode prints the largest differences between two folders:
+//! `cargo run --release --example trajectories -- compare DIR_A DIR_B`.
+use hpm_core::elastic::{BodyInput, ElasticConfig, ElasticSimulation, Material, MaterialKind};
+use hpm_core::scenes::StandingWave;
+use hpm_core::{Config, Kind, Simulation, Vector};
+use std::io::Write;
+use std::time::Instant;
+
+type Res<T> = Result<T, Box<dyn std::error::Error>>;
+
+fn write(dir: &str, name: &str, spacing: f64, q: &[Vector<2>], p: &[Vector<2>]) -> Res<()> {
+    let mut f = std::fs::File::create(format!("{dir}/{name}.bin"))?;
+    f.write_all(&spacing.to_le_bytes())?;
+    f.write_all(&(q.len() as u64).to_le_bytes())?;
+    for v in q.iter().chain(p) {
+        for c in v.iter() {
+            f.write_all(&c.to_le_bytes())?;
+        }
+    }
+    Ok(())
+}
+
+fn wave(dir: &str, threads: usize, steps: u64) -> Res<()> {
+    let scene = StandingWave {
+        wall_layers: 3,
+        ..Default::default()
+    };
+    let (input, domain) = scene.build::<2>()?;
+    let keep: Vec<usize> = (0..input.kinds.len())
+        .filter(|&i| input.kinds[i] == Kind::Fluid)
+        .collect();
+    let input = hpm_core::ParticleInput {
+        positions: keep.iter().map(|&i| input.positions[i]).collect(),
+        velocities: keep.iter().map(|&i| input.velocities[i]).collect(),
+        masses: keep.iter().map(|&i| input.masses[i]).collect(),
+        kinds: keep.iter().map(|&i| input.kinds[i]).collect(),
+        volumes: None,
+    };
+    let mut cfg = Config::<2>::new(scene.spacing, 1e-3);
+    cfg.gravity = Vector::<2>::new(0.0, -9.81);
+    cfg.single_precision_factor = true;
+    cfg.threads = threads;
+    let walls = vec![(1, -scene.depth, -1, 3)];
+    let mut sim = Simulation::with_planar_walls(input, domain, cfg, walls)?;
+    let t0 = Instant::now();
+    sim.advance(steps)?;
+    let secs = t0.elapsed().as_secs_f64();
+    println!(
+        "wave: {steps} steps in {secs:.2} s ({:.1} ms/step), {} factorisations",
+        1e3 * secs / steps as f64,
+        sim.factorizations()
+    );
+    let p: Vec<Vector<2>> = sim.velocities();
+    write(dir, "wave", scene.spacing, &sim.positions(), &p)
+}
+
+fn lattice(lo: (f64, f64), hi: (f64, f64), dx: f64) -> Vec<Vector<2>> {
+    let nx = ((hi.0 - lo.0) / dx).round() as usize;
+    let ny = ((hi.1 - lo.1) / dx).round() as usize;
+    let mut out = Vec::new();
+    for j in 0..ny {
+        for i in 0..nx {
+            out.push(Vector::<2>::new(
+                lo.0 + (i as f64 + 0.5) * dx,
+                lo.1 + (j as f64 + 0.5) * dx,
+            ));
+        }
+    }
+    out
+}
+
+#[allow(clippy::too_many_arguments)]
+fn elastic(
+    dir: &str,
+    name: &str,
+    threads: usize,
+    input: BodyInput<2>,
+    material: Material,
+    dx: f64,
+    dt: f64,
+    steps: u64,
+) -> Res<()> {
+    let mut cfg = ElasticConfig::<2>::new(dx, dt);
+    cfg.threads = threads;
+    let mut sim = ElasticSimulation::new(input, material, cfg)?;
+    let t0 = Instant::now();
+    sim.run(steps)?;
+    let secs = t0.elapsed().as_secs_f64();
+    let e = sim.history();
+    let (e0, e1) = (e[0].e_total, e[e.len() - 1].e_total);
+    println!(
+        "{name}: {steps} steps in {secs:.2} s ({:.0} steps/s), energy {e0:.9e} -> {e1:.9e}, \
+         residual {:.2e}",
+        steps as f64 / secs,
+        e[e.len() - 1].residual_max
+    );
+    write(dir, name, dx, sim.positions(), &sim.velocities())
+}
+
+fn plate(dir: &str, threads: usize) -> Res<()> {
+    let dx = 0.002;
+    let q = lattice((-0.05, -0.01), (0.2, 0.01), dx);
+    let material = Material::new(MaterialKind::NeoHookean, 1000.0, 2.0e6, 0.3975)?;
+    let k = 0.6 * std::f64::consts::PI / 0.2;
+    let v: Vec<Vector<2>> = q
+        .iter()
+        .map(|x| {
+            Vector::<2>::new(
+                0.0,
+                if x[0] > 0.0 {
+                    2.0 * (k * x[0]).sin()
+                } else {
+                    0.0
+                },
+            )
+        })
+        .collect();
+    let n = q.len();
+    let input = BodyInput {
+        prescribed: q.iter().map(|x| x[0] < 0.0).collect(),
+        masses: vec![1000.0 * dx * dx; n],
+        body: vec![0; n],
+        velocities: v,
+        positions: q,
+    };
+    let dt = 1e-5;
+    elastic(dir, "plate", threads, input, material, dx, dt, 100_000)
+}
+
+fn block(dir: &str, threads: usize) -> Res<()> {
+    let dx = 0.01;
+    let q0 = lattice((0.0, 0.0), (0.2, 0.2), dx);
+    let material = Material::new(MaterialKind::IncompressibleNeoHookean, 1000.0, 1.0e5, 0.5)?;
+    // Released with a volume-preserving stretching velocity (x out, y in, about the centre).
+    let v: Vec<Vector<2>> = q0
+        .iter()
+        .map(|x| Vector::<2>::new(0.5 * (x[0] - 0.1), -0.5 * (x[1] - 0.1)))
+        .collect();
+    let n = q0.len();
+    let input = BodyInput {
+        prescribed: vec![false; n],
+        masses: vec![1000.0 * dx * dx; n],
+        body: vec![0; n],
+        velocities: v,
+        positions: q0,
+    };
+    let dt = 2e-4;
+    elastic(dir, "block", threads, input, material, dx, dt, 400)
+}
+
+fn read(path: &str) -> Res<(f64, Vec<f64>)> {
+    let b = std::fs::read(path)?;
+    let f = |i: usize| f64::from_le_bytes(b[8 * i..8 * i + 8].try_into().unwrap());
+    let n = b.len() / 8;
+    Ok((f(0), (2..n).map(f).collect()))
+}
+
+fn compare(a: &str, b: &str) -> Res<()> {
+    for name in ["wave", "plate", "block"] {
+        let (Ok((dx, x)), Ok((_, y))) = (
+            read(&format!("{a}/{name}.bin")),
+            read(&format!("{b}/{name}.bin")),
+        ) else {
+            println!("{name}: missing");
+            continue;
+        };
+        let half = x.len() / 2;
+        let dq = (0..half).map(|i| (x[i] - y[i]).abs()).fold(0.0, f64::max);
+        let dp = (half..x.len())
+            .map(|i| (x[i] - y[i]).abs())
+            .fold(0.0, f64::max);
+        let vmax = (half..x.len()).map(|i| x[i].abs()).fold(0.0, f64::max);
+        println!(
+            "{name}: max |Δq| = {:.3e} dx, max |Δv| = {:.3e} of max |v|, bitwise {}",
+            dq / dx,
+            dp / vmax,
+            x == y
+        );
+    }
+    Ok(())
+}
+
+fn main() -> Res<()> {
+    let args: Vec<String> = std::env::args().collect();
+    if args.get(1).map(String::as_str) == Some("compare") {
+        return compare(&args[2], &args[3]);
+    }
+    let dir = args
+        .get(1)
+        .ok_or("usage: trajectories OUT_DIR [THREADS] [WAVE_STEPS]")?;
+    let threads: usize = args.get(2).map(|s| s.parse()).transpose()?.unwrap_or(2);
+    let steps: u64 = args.get(3).map(|s| s.parse()).transpose()?.unwrap_or(200);
+    let only = std::env::var("ONLY").unwrap_or_default();
+    std::fs::create_dir_all(dir)?;
+    if only.is_empty() || only.contains("block") {
+        block(dir, threads)?;
+    }
+    if only.is_empty() || only.contains("plate") {
+        plate(dir, threads)?;
+    }
+    if only.is_empty() || only.contains("wave") {
+        wave(dir, threads, steps)?;
+    }
+    Ok(())
+}
