@@ -95,17 +95,22 @@ fn elastic(
 ) -> Res<()> {
     let mut cfg = ElasticConfig::<2>::new(dx, dt);
     cfg.threads = threads;
+    if let Ok(name) = std::env::var("INTEGRATOR") {
+        cfg.solver.integrator = hpm_core::Integrator::parse(&name)?;
+    }
     let mut sim = ElasticSimulation::new(input, material, cfg)?;
     let t0 = Instant::now();
     sim.run(steps)?;
     let secs = t0.elapsed().as_secs_f64();
     let e = sim.history();
     let (e0, e1) = (e[0].e_total, e[e.len() - 1].e_total);
+    let worst = e.iter().map(|d| (d.e_total - e0).abs()).fold(0.0, f64::max);
+    let residual = e.iter().map(|d| d.residual_max).fold(0.0, f64::max);
     println!(
         "{name}: {steps} steps in {secs:.2} s ({:.0} steps/s), energy {e0:.9e} -> {e1:.9e}, \
-         residual {:.2e}",
+         max |E − E0|/E0 {:.2e}, max residual {residual:.2e}",
         steps as f64 / secs,
-        e[e.len() - 1].residual_max
+        worst / e0.abs()
     );
     write(dir, name, dx, sim.positions(), &sim.velocities())
 }

@@ -3,7 +3,7 @@
 use hpm_core::elastic::{
     BodyInput, ElasticConfig, ElasticSimulation, Mat, Material, MaterialKind, Wall,
 };
-use hpm_core::{HpmError, Vector};
+use hpm_core::{HpmError, Integrator, Vector};
 
 const RHO: f64 = 1000.0;
 const E: f64 = 2.0e6;
@@ -548,4 +548,50 @@ fn exact_newton_fallback_converges_to_the_same_solution() {
         it_exact < it_quasi,
         "exact {it_exact} vs quasi {it_quasi} iterations"
     );
+}
+
+fn energy_error_with(kind: MaterialKind, dt: f64, t_end: f64, integrator: Integrator) -> f64 {
+    let dx = 0.01;
+    let n = 6;
+    let side = n as f64 * dx;
+    let q0 = block::<2>([n; 2], dx, Vector::<2>::repeat(-0.5 * side));
+    let inp = input(q0, dx, |x| {
+        Vector::<2>::new(-20.0 * x[1] + 0.3 + 5.0 * x[0], 20.0 * x[0] - 0.1)
+    });
+    let mut cfg = ElasticConfig::<2>::new(dx, dt);
+    cfg.threads = 2;
+    cfg.solver.integrator = integrator;
+    let mut sim = ElasticSimulation::new(inp, material(kind), cfg).unwrap();
+    sim.run((t_end / dt).round() as u64).unwrap();
+    let h = sim.history();
+    let e0 = h[0].e_total;
+    for d in h {
+        assert!(d.residual_max <= 1e-10, "{kind:?}: |J − 1| {:.2e}", d.residual_max);
+    }
+    h.iter().map(|d| (d.e_total - e0).abs()).fold(0.0, f64::max) / e0.abs()
+}
+
+/// The solids run on the same integrator as the fluid: the fourth-order composition and
+/// Anderson-mixed Newton come with it (Störmer–Verlet for the compressible material,
+/// RATTLE for the incompressible one).
+#[test]
+fn the_yoshida_composition_is_fourth_order_for_solids() {
+    for kind in [
+        MaterialKind::NeoHookean,
+        MaterialKind::IncompressibleNeoHookean,
+    ] {
+        let t = 4e-3;
+        let r = energy_error_with(kind, 4e-5, t, Integrator::Rattle);
+        let y1 = energy_error_with(kind, 4e-5, t, Integrator::Yoshida4);
+        let y2 = energy_error_with(kind, 2e-5, t, Integrator::Yoshida4);
+        println!("{kind:?}: rattle {r:.3e}, yoshida4 {y1:.3e} and {y2:.3e} (dt/2)");
+        // Measured: 2.8e-6 against 1.0e-4 (neo-Hookean), 1.5e-7 against 2.5e-5
+        // (incompressible); ratios at dt/2: 17.1 and 16.3.
+        assert!(y1 < 0.08 * r, "{kind:?}: yoshida4 {y1:.3e} against rattle {r:.3e}");
+        let ratio = y1 / y2;
+        assert!(
+            (10.0..24.0).contains(&ratio),
+            "{kind:?}: yoshida4 energy errors {y1:.3e}, {y2:.3e}, ratio {ratio:.2}"
+        );
+    }
 }
