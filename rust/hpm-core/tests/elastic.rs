@@ -566,7 +566,11 @@ fn energy_error_with(kind: MaterialKind, dt: f64, t_end: f64, integrator: Integr
     let h = sim.history();
     let e0 = h[0].e_total;
     for d in h {
-        assert!(d.residual_max <= 1e-10, "{kind:?}: |J − 1| {:.2e}", d.residual_max);
+        assert!(
+            d.residual_max <= 1e-10,
+            "{kind:?}: |J − 1| {:.2e}",
+            d.residual_max
+        );
     }
     h.iter().map(|d| (d.e_total - e0).abs()).fold(0.0, f64::max) / e0.abs()
 }
@@ -587,7 +591,10 @@ fn the_yoshida_composition_is_fourth_order_for_solids() {
         println!("{kind:?}: rattle {r:.3e}, yoshida4 {y1:.3e} and {y2:.3e} (dt/2)");
         // Measured: 2.8e-6 against 1.0e-4 (neo-Hookean), 1.5e-7 against 2.5e-5
         // (incompressible); ratios at dt/2: 17.1 and 16.3.
-        assert!(y1 < 0.08 * r, "{kind:?}: yoshida4 {y1:.3e} against rattle {r:.3e}");
+        assert!(
+            y1 < 0.08 * r,
+            "{kind:?}: yoshida4 {y1:.3e} against rattle {r:.3e}"
+        );
         let ratio = y1 / y2;
         assert!(
             (10.0..24.0).contains(&ratio),

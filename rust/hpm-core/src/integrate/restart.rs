@@ -302,6 +302,20 @@ impl<S: ConstrainedSystem<D>, const D: usize> Engine<S, D> {
 
     // ---- accessors ------------------------------------------------------------------------
 
+    /// The system, its state, the options, the time step and the thread pool, e.g. to put
+    /// the system into a [`crate::system::sum::Sum`] with another.
+    pub fn into_parts(
+        self,
+    ) -> (
+        S,
+        State<D>,
+        crate::integrate::SolverOptions,
+        f64,
+        std::sync::Arc<rayon::ThreadPool>,
+    ) {
+        (self.system, self.state, self.options, self.dt, self.pool)
+    }
+
     pub fn system(&self) -> &S {
         &self.system
     }

@@ -16,6 +16,7 @@
 
 pub mod elastic;
 pub mod fluid;
+pub mod sum;
 
 use crate::error::Result;
 use crate::linalg::SymmetricMatrix;
