@@ -402,22 +402,21 @@ def test_a_single_precision_factor_keeps_the_trajectory_and_resumes_bit_for_bit(
         double.load_state(state)
 
 
-def test_states_kept_before_the_single_precision_factor_keep_their_fingerprint() -> None:
-    # The still water of the accurate preset at dx 0.01 (support 4, core 250 Pa, skin 0.3)
-    # as its relaxation is built. 9808249457113227024 is the fingerprint of the state that
-    # commit 54f67fb's relaxation of it kept: a configuration field added since must not
-    # change the fingerprint while it is off, or kept states and checkpoints stop resuming.
-    still = standing_wave_simulation(
-        spacing=0.01,
-        dt=1e-3,
-        amplitude=0.0,
-        support=4.0,
-        threads=1,
-        core_radius=0.5,
-        core_pressure=250.0,
-        skin=0.3,
-    )
-    assert int(still.state()["fingerprint"]) == 9808249457113227024
+def test_a_checkpoint_of_the_format_before_the_one_integrator_is_refused_by_name() -> None:
+    # Checkpoints carry the format of their layout and fingerprint (2 since the core put
+    # every system under one integrator); one without it (format 1) is refused with a
+    # message that says so, not as a fingerprint mismatch.
+    sim = standing_wave_simulation(spacing=0.05, dt=2e-3, threads=1)
+    state = sim.state()
+    assert int(state["format"]) == 2
+    old = dict(state)
+    del old["format"]
+    with pytest.raises(ValueError, match="format 1 and this build reads format 2"):
+        standing_wave_simulation(spacing=0.05, dt=2e-3, threads=1).load_state(old)
+    # The thread count is not part of the fingerprint.
+    other = standing_wave_simulation(spacing=0.05, dt=2e-3, threads=2)
+    assert int(other.state()["fingerprint"]) == int(state["fingerprint"])
+    other.load_state(state)
 
 
 def _splash(single_precision_factor: bool) -> _core.Simulation:

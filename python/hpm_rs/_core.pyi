@@ -47,6 +47,10 @@ class Simulation:
     ``refactor_newton``: keep the Cholesky factor across steps until a step needs more
     Newton iterations than this (or 12 projection iterations, or the factor is 200 steps
     old); 0 refactorises at ``q^{n+1}`` after every step.
+    Solver options left as ``None`` take the core's one set of defaults (``info()`` shows
+    them): tolerance 1e-10, max_newton 50, cholesky, nested-dissection, rattle,
+    symbolic_reuse 1, single-precision solves and factorisation, refactor_newton 0 — the
+    same defaults the command line and the elastic simulations use.
     """
 
     def __init__(
@@ -64,24 +68,24 @@ class Simulation:
         gravity: Sequence[float] | None = None,
         kernel: str = "wendland_c2",
         support: float = 2.5,
-        tolerance: float = 1e-10,
-        max_newton: int = 50,
+        tolerance: float | None = None,
+        max_newton: int | None = None,
         free_surface: str = "reference",
         rest_density: float | None = None,
-        linear_solver: str = "cholesky",
+        linear_solver: str | None = None,
         skin: float = 0.3,
         threads: int = 0,
         volumes: ArrayLike | None = None,
         planar_walls: Sequence[tuple[int, float, int, int]] | None = None,
-        integrator: str = "rattle",
-        ordering: str = "nested-dissection",
+        integrator: str | None = None,
+        ordering: str | None = None,
         core_radius: float = 0.0,
         core_pressure: float = 0.0,
         core_shape: str = "cusp",
-        symbolic_reuse: int = 1,
-        single_precision_solves: bool = True,
-        single_precision_factor: bool = False,
-        refactor_newton: int = 0,
+        symbolic_reuse: int | None = None,
+        single_precision_solves: bool | None = None,
+        single_precision_factor: bool | None = None,
+        refactor_newton: int | None = None,
     ) -> None: ...
     @property
     def dim(self) -> int: ...
@@ -199,11 +203,11 @@ class ElasticSimulation:
         contact_stiffness: float | None = None,
         contact_distance: float = 1.0,
         walls: Sequence[tuple[Sequence[float], float]] | None = None,
-        tolerance: float = 1e-10,
-        max_newton: int = 50,
-        exact_newton_after: int = 10,
-        integrator: str = "rattle",
-        anderson: int = 4,
+        tolerance: float | None = None,
+        max_newton: int | None = None,
+        exact_newton_after: int | None = None,
+        integrator: str | None = None,
+        anderson: int | None = None,
         threads: int = 0,
     ) -> None: ...
     @property

@@ -30,36 +30,36 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         walls.push((1, -1.0, -1, scene.wall_layers));
     }
     let mut cfg = Config::<2>::new(dx, dt);
-    cfg.gravity = Vector::<2>::new(0.0, -9.81);
-    cfg.support = support;
-    cfg.kernel = kernel;
-    cfg.linear_solver = solver;
+    cfg.physics.gravity = Vector::<2>::new(0.0, -9.81);
+    cfg.physics.support = support;
+    cfg.physics.kernel = kernel;
+    cfg.solver.linear_solver = solver;
     if let Ok(v) = std::env::var("HPM_REFACTOR_NEWTON") {
-        cfg.refactor_newton = v.parse()?;
+        cfg.solver.refactor_newton = v.parse()?;
     }
     if let Ok(v) = std::env::var("HPM_SINGLE_SOLVES") {
-        cfg.single_precision_solves = v == "1";
+        cfg.solver.single_precision_solves = v == "1";
     }
     if let Ok(v) = std::env::var("HPM_SINGLE_FACTOR") {
-        cfg.single_precision_factor = v == "1";
+        cfg.solver.single_precision_factor = v == "1";
     }
     if let Ok(v) = std::env::var("HPM_SYMBOLIC_REUSE") {
-        cfg.symbolic_reuse = v.parse()?;
+        cfg.solver.symbolic_reuse = v.parse()?;
     }
     if let Ok(v) = std::env::var("HPM_REFACTOR_CG") {
-        cfg.refactor_cg = v.parse()?;
+        cfg.solver.refactor_cg = v.parse()?;
     }
     if let Ok(v) = std::env::var("HPM_INTEGRATOR") {
-        cfg.integrator = hpm_core::Integrator::parse(&v)?;
+        cfg.solver.integrator = hpm_core::Integrator::parse(&v)?;
     }
     if let Ok(v) = std::env::var("HPM_ANDERSON") {
-        cfg.anderson = v.parse()?;
+        cfg.solver.anderson = v.parse()?;
     }
     if let Ok(v) = std::env::var("HPM_ORDERING") {
-        cfg.ordering = hpm_core::FactorOrdering::parse(&v)?;
+        cfg.solver.ordering = hpm_core::FactorOrdering::parse(&v)?;
     }
     if let Ok(v) = std::env::var("HPM_PROJ_TOL") {
-        cfg.projection_tolerance = v.parse()?;
+        cfg.solver.projection_tolerance = v.parse()?;
     }
     if let Ok(v) = std::env::var("HPM_THREADS") {
         cfg.threads = v.parse()?;

@@ -9,7 +9,7 @@ use crate::error::{invalid, Result};
 use crate::geometry::neighbors::NeighborList;
 use crate::integrate::{thread_pool, Engine, SolverOptions};
 use crate::kernel::{Kernel, KernelKind};
-use crate::linalg::{FactorOrdering, LinearSolverKind, SymmetricMatrix};
+use crate::linalg::SymmetricMatrix;
 use crate::system::fluid::{
     assemble_newton_matrix, newton_pattern, CoreRepulsion, FluidModel, FluidSystem, PlanarWall,
 };
@@ -18,7 +18,7 @@ use crate::Vector;
 use rayon::prelude::*;
 use std::sync::Arc;
 
-pub use crate::integrate::{Checkpoint, FactorCheckpoint, Integrator};
+pub use crate::integrate::{fnv1a, Checkpoint, FactorCheckpoint, Integrator, CHECKPOINT_FORMAT};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum FreeSurface {
@@ -58,11 +58,9 @@ impl FreeSurface {
     }
 }
 
-/// Parameters of a simulation.
-#[derive(Clone, Debug)]
-pub struct Config<const D: usize> {
-    /// Time step.
-    pub dt: f64,
+/// The fluid's physics: what changes the discrete Lagrangian.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FluidPhysics<const D: usize> {
     /// Gravitational acceleration.
     pub gravity: Vector<D>,
     /// Initial particle spacing (sets the kernel radius and the default volumes).
@@ -70,53 +68,9 @@ pub struct Config<const D: usize> {
     pub kernel: KernelKind,
     /// Kernel support radius in units of `spacing`.
     pub support: f64,
-    /// Newton tolerance on `max_i |g_i|/V_i`.
-    pub tolerance: f64,
-    pub max_newton: usize,
     pub free_surface: FreeSurface,
     /// Rest density for the unilateral mode (default: the largest initial fluid density).
     pub rest_density: Option<f64>,
-    pub linear_solver: LinearSolverKind,
-    /// Fill-reducing ordering of the Cholesky factor.
-    pub ordering: FactorOrdering,
-    /// Verlet skin as a fraction of the support radius.
-    pub skin: f64,
-    /// Relative tolerance of the momentum-projection solve (PCG).
-    pub projection_tolerance: f64,
-    /// Relative tolerance of each Newton linear solve when no factor is kept (`cg`).
-    pub newton_cg_tolerance: f64,
-    pub cg_max_iterations: usize,
-    /// Lagged Cholesky: refactorise when a step needed more Newton iterations than this…
-    /// The default, 0, refactorises at `q^{n+1}` after every step that iterated: a stale
-    /// factor costs the projection about a dozen extra PCG iterations, more than one
-    /// (tree-parallel) factorisation (measured in `docs/method.md`, "Refactorisation policy").
-    pub refactor_newton: u32,
-    /// …or more projection PCG iterations than this…
-    pub refactor_cg: u32,
-    /// …or the factor is this many steps old.
-    pub refactor_max_age: u64,
-    /// Neighbour-list rebuilds across which the Cholesky factor's sparsity pattern and
-    /// symbolic analysis are kept (0: analyse again after every rebuild). Pairs that entered
-    /// the support since the analysis are left out of the factor, which only the Newton
-    /// matrix and the preconditioner see; the solves use the exact operator.
-    pub symbolic_reuse: u64,
-    /// Run the Cholesky solves (Newton directions, projection preconditioner) in single
-    /// precision on a rounded copy of the factor. The factorisation, the residuals and the
-    /// projection's operator stay in double precision.
-    pub single_precision_solves: bool,
-    /// Run the tree-parallel Cholesky factorisation itself in single precision (the solves
-    /// then run in single precision too). A factorisation that meets a non-positive pivot
-    /// in single precision is redone in double precision, and a step whose Newton iteration
-    /// fails with a single-precision factor is redone once with a double-precision one. The
-    /// residuals and the projection's operator stay in double precision.
-    pub single_precision_factor: bool,
-    /// Worker threads (0: all cores).
-    pub threads: usize,
-    pub integrator: Integrator,
-    /// Anderson-acceleration window of the Newton iteration (0: plain quasi-Newton).
-    pub anderson: usize,
-    /// Newton iterations after which the exact (nonsymmetric) Jacobian is used.
-    pub exact_newton_after: usize,
     /// Radius of the core repulsion in units of `spacing` (0: off), see
     /// [`crate::fluid::CoreRepulsion`].
     pub core_radius: f64,
@@ -126,35 +80,17 @@ pub struct Config<const D: usize> {
     pub core_smooth: bool,
 }
 
-impl<const D: usize> Config<D> {
-    /// Defaults for a given spacing and time step.
-    pub fn new(spacing: f64, dt: f64) -> Self {
+impl<const D: usize> FluidPhysics<D> {
+    /// Defaults for a spacing: no gravity, Wendland C2 over 2.5 spacings, reference
+    /// densities, no core repulsion.
+    pub fn new(spacing: f64) -> Self {
         Self {
-            dt,
             gravity: Vector::<D>::zeros(),
             spacing,
             kernel: KernelKind::WendlandC2,
             support: 2.5,
-            tolerance: 1e-10,
-            max_newton: 50,
             free_surface: FreeSurface::Reference,
             rest_density: None,
-            linear_solver: LinearSolverKind::Cholesky,
-            ordering: FactorOrdering::NestedDissection,
-            skin: 0.3,
-            projection_tolerance: 1e-12,
-            newton_cg_tolerance: 1e-3,
-            cg_max_iterations: 5000,
-            refactor_newton: 0,
-            refactor_cg: 12,
-            refactor_max_age: 200,
-            symbolic_reuse: 1,
-            single_precision_solves: true,
-            single_precision_factor: false,
-            integrator: Integrator::Rattle,
-            anderson: 4,
-            exact_newton_after: 10,
-            threads: 0,
             core_radius: 0.0,
             core_pressure: 0.0,
             core_smooth: false,
@@ -162,12 +98,6 @@ impl<const D: usize> Config<D> {
     }
 
     fn validate(&self) -> Result<()> {
-        if !(self.dt.is_finite() && self.dt > 0.0) {
-            return invalid(format!(
-                "time step dt must be positive and finite, got {}",
-                self.dt
-            ));
-        }
         if !(self.spacing.is_finite() && self.spacing > 0.0) {
             return invalid(format!(
                 "spacing must be positive and finite, got {}",
@@ -188,36 +118,6 @@ impl<const D: usize> Config<D> {
         }
         if !self.gravity.iter().all(|g| g.is_finite()) {
             return invalid("gravity must be finite");
-        }
-        if !(self.tolerance.is_finite() && self.tolerance > 0.0 && self.tolerance < 1.0) {
-            return invalid(format!(
-                "Newton tolerance must lie in (0, 1), got {}",
-                self.tolerance
-            ));
-        }
-        if self.max_newton == 0 || self.max_newton > 10_000 {
-            return invalid(format!(
-                "max_newton must lie in 1..=10000, got {}",
-                self.max_newton
-            ));
-        }
-        // A step must be able to move particles within the skin: it cannot be zero.
-        if !(self.skin.is_finite() && (0.02..=2.0).contains(&self.skin)) {
-            return invalid(format!(
-                "skin must lie in [0.02, 2] support radii, got {}",
-                self.skin
-            ));
-        }
-        for (name, v) in [
-            ("projection_tolerance", self.projection_tolerance),
-            ("newton_cg_tolerance", self.newton_cg_tolerance),
-        ] {
-            if !(v.is_finite() && v > 0.0 && v < 1.0) {
-                return invalid(format!("{name} must lie in (0, 1), got {v}"));
-            }
-        }
-        if self.cg_max_iterations == 0 {
-            return invalid("cg_max_iterations must be positive");
         }
         if !(self.core_radius.is_finite() && (0.0..1.0).contains(&self.core_radius)) {
             return invalid(format!(
@@ -240,6 +140,52 @@ impl<const D: usize> Config<D> {
     }
 }
 
+/// Parameters of a fluid simulation: the physics, the solver, the execution.
+#[derive(Clone, Debug)]
+pub struct Config<const D: usize> {
+    /// Time step.
+    pub dt: f64,
+    pub physics: FluidPhysics<D>,
+    pub solver: SolverOptions,
+    /// Verlet skin of the neighbour lists as a fraction of the support radius (a cost:
+    /// the lists hold every pair that can enter the support before they are rebuilt).
+    pub skin: f64,
+    /// Worker threads (0: all cores). Results do not depend on it.
+    pub threads: usize,
+}
+
+impl<const D: usize> Config<D> {
+    /// Defaults for a given spacing and time step.
+    pub fn new(spacing: f64, dt: f64) -> Self {
+        Self {
+            dt,
+            physics: FluidPhysics::new(spacing),
+            solver: SolverOptions::default(),
+            skin: 0.3,
+            threads: 0,
+        }
+    }
+
+    fn validate(&self) -> Result<()> {
+        if !(self.dt.is_finite() && self.dt > 0.0) {
+            return invalid(format!(
+                "time step dt must be positive and finite, got {}",
+                self.dt
+            ));
+        }
+        self.physics.validate()?;
+        self.solver.validate()?;
+        // A step must be able to move particles within the skin: it cannot be zero.
+        if !(self.skin.is_finite() && (0.02..=2.0).contains(&self.skin)) {
+            return invalid(format!(
+                "skin must lie in [0.02, 2] support radii, got {}",
+                self.skin
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// Particle kinds.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Kind {
@@ -256,30 +202,6 @@ pub struct ParticleInput<const D: usize> {
     pub kinds: Vec<Kind>,
     /// Particle volumes `V_i` (default `spacing^D`).
     pub volumes: Option<Vec<f64>>,
-}
-
-impl<const D: usize> Config<D> {
-    /// The solver's part of the parameters.
-    pub fn solver_options(&self) -> SolverOptions {
-        SolverOptions {
-            tolerance: self.tolerance,
-            max_newton: self.max_newton,
-            linear_solver: self.linear_solver,
-            ordering: self.ordering,
-            projection_tolerance: self.projection_tolerance,
-            newton_cg_tolerance: self.newton_cg_tolerance,
-            cg_max_iterations: self.cg_max_iterations,
-            refactor_newton: self.refactor_newton,
-            refactor_cg: self.refactor_cg,
-            refactor_max_age: self.refactor_max_age,
-            symbolic_reuse: self.symbolic_reuse,
-            single_precision_solves: self.single_precision_solves,
-            single_precision_factor: self.single_precision_factor,
-            integrator: self.integrator,
-            anderson: self.anderson,
-            exact_newton_after: self.exact_newton_after,
-        }
-    }
 }
 
 /// A fluid simulation.
@@ -347,7 +269,7 @@ impl<const D: usize> Engine<FluidSystem<D>, D> {
                 ));
             }
         }
-        let default_volume = config.spacing.powi(D as i32);
+        let default_volume = config.physics.spacing.powi(D as i32);
         let volume: Vec<f64> = match &input.volumes {
             Some(v) => order[..n_mobile].iter().map(|&i| v[i]).collect(),
             None => vec![default_volume; n_mobile],
@@ -372,7 +294,7 @@ impl<const D: usize> Engine<FluidSystem<D>, D> {
             }
         }
         for a in 0..D {
-            if domain.periodic[a] && config.gravity[a] != 0.0 {
+            if domain.periodic[a] && config.physics.gravity[a] != 0.0 {
                 return invalid(format!(
                     "gravity has a component along periodic axis {a}: the potential energy would \
                      not be single-valued"
@@ -400,7 +322,7 @@ impl<const D: usize> Engine<FluidSystem<D>, D> {
             // plane. A fluid particle may sink a little past the plane (its density field is
             // smooth there, and a relaxed or running fluid does so), but one at or beyond the
             // first layer is inside the wall.
-            let first_layer = position + side as f64 * 0.5 * config.spacing;
+            let first_layer = position + side as f64 * 0.5 * config.physics.spacing;
             for (i, x) in q[..n_mobile].iter().enumerate() {
                 if (x[axis] - first_layer) * side as f64 >= 0.0 {
                     return invalid(format!(
@@ -416,14 +338,17 @@ impl<const D: usize> Engine<FluidSystem<D>, D> {
                 position,
                 side: side as f64,
                 layers,
-                spacing: config.spacing,
+                spacing: config.physics.spacing,
                 mass: mean_mass,
             });
         }
         for x in q.iter_mut() {
             *x = domain.wrap(*x);
         }
-        let kernel = Kernel::<D>::new(config.kernel, config.support * config.spacing)?;
+        let kernel = Kernel::<D>::new(
+            config.physics.kernel,
+            config.physics.support * config.physics.spacing,
+        )?;
         let pool = Arc::new(thread_pool(config.threads)?);
         let p: Vec<Vector<D>> = vel.iter().zip(&mass).map(|(v, m)| v * *m).collect();
         let model = FluidModel {
@@ -434,16 +359,15 @@ impl<const D: usize> Engine<FluidSystem<D>, D> {
             volume,
             rho0: vec![0.0; n_mobile],
             planar_walls,
-            core: (config.core_radius > 0.0 && config.core_pressure > 0.0).then_some(
-                CoreRepulsion {
-                    radius: config.core_radius * config.spacing,
-                    pressure: config.core_pressure,
-                    smooth: config.core_smooth,
-                },
-            ),
+            core: (config.physics.core_radius > 0.0 && config.physics.core_pressure > 0.0)
+                .then_some(CoreRepulsion {
+                    radius: config.physics.core_radius * config.physics.spacing,
+                    pressure: config.physics.core_pressure,
+                    smooth: config.physics.core_smooth,
+                }),
         };
         let (system, active) = pool.install(|| Self::fluid_system(model, &config, &q, order))?;
-        let options = config.solver_options();
+        let options = config.solver.clone();
         let dt = config.dt;
         Engine::build(system, q, p, active, options, dt, pool)
     }
@@ -455,13 +379,13 @@ impl<const D: usize> Engine<FluidSystem<D>, D> {
         q: &[Vector<D>],
         order: Vec<usize>,
     ) -> Result<(FluidSystem<D>, Vec<bool>)> {
-        let unilateral = config.free_surface.is_unilateral();
+        let unilateral = config.physics.free_surface.is_unilateral();
         let mut sys = FluidSystem::new(
             model,
-            config.gravity,
+            config.physics.gravity,
             config.skin,
             unilateral,
-            config.spacing,
+            config.physics.spacing,
             q,
             &order,
         )?;
@@ -470,13 +394,14 @@ impl<const D: usize> Engine<FluidSystem<D>, D> {
         let mut rho = vec![0.0; nm];
         sys.density(q, &mut rho);
         let mut active = vec![true; nm];
-        match config.free_surface {
+        match config.physics.free_surface {
             // Each particle keeps its own initial density (as an equality or a bound).
             FreeSurface::Reference | FreeSurface::ReferenceUnilateral => {
                 sys.model.rho0.copy_from_slice(&rho)
             }
             FreeSurface::Unilateral => {
                 let rest = config
+                    .physics
                     .rest_density
                     .unwrap_or_else(|| rho.iter().cloned().fold(0.0, f64::max));
                 for (i, &r) in rho.iter().enumerate() {
@@ -489,7 +414,7 @@ impl<const D: usize> Engine<FluidSystem<D>, D> {
                 }
                 sys.model.rho0 = vec![rest; nm];
                 for (a, &r) in active.iter_mut().zip(&rho) {
-                    *a = r >= rest * (1.0 - config.tolerance);
+                    *a = r >= rest * (1.0 - config.solver.tolerance);
                 }
             }
         }
@@ -505,18 +430,17 @@ impl<const D: usize> Engine<FluidSystem<D>, D> {
     /// simulation with another fingerprint is refused.
     pub fn fingerprint(&self) -> u64 {
         let sys = &self.system;
-        let mut config = sys.config.clone();
-        config.threads = 0;
-        // Fields added after checkpoints were first written enter only off their defaults,
-        // so that those checkpoints still resume.
-        let config = format!("{config:?}")
-            .replace(", single_precision_factor: false", "")
-            .replace(", core_smooth: false", "");
+        let c = &sys.config;
         let m = &sys.model;
+        // Everything but the thread count, with the checkpoint format: a checkpoint of
+        // another format is refused before its fingerprint is compared.
         let text = format!(
-            "{D}|{}|{}|{:?}|{:?}|{:?}|{:?}|{:?}|{:?}|{:?}",
+            "hpm-fluid|{CHECKPOINT_FORMAT}|{D}|{}|{:?}|{:?}|{:?}|{:?}|{:?}|{:?}|{:?}|{:?}|{:?}|{:?}|{:?}",
             m.n_mobile,
-            config,
+            c.dt,
+            c.physics,
+            c.solver,
+            c.skin,
             m.domain,
             m.planar_walls,
             m.mass,
@@ -525,10 +449,7 @@ impl<const D: usize> Engine<FluidSystem<D>, D> {
             &self.state.q[m.n_mobile..],
             m.kernel.radius()
         );
-        // FNV-1a, 64 bit.
-        text.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
-            (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3)
-        })
+        fnv1a(&text)
     }
 
     /// The dynamic state, including how the neighbour lists and the lagged
@@ -542,6 +463,14 @@ impl<const D: usize> Engine<FluidSystem<D>, D> {
     /// unless the error is a failed factorisation, after which it holds `c`'s state with a
     /// fresh preconditioner due.
     pub fn restore(&mut self, c: &Checkpoint<D>) -> Result<()> {
+        if c.format != CHECKPOINT_FORMAT {
+            return invalid(format!(
+                "the checkpoint has format {} and this build reads format {CHECKPOINT_FORMAT} \
+                 (checkpoints written before hpm_rs put the core under one integrator are not \
+                 readable: rerun them)",
+                c.format
+            ));
+        }
         if c.fingerprint != self.fingerprint() {
             return invalid(
                 "the checkpoint belongs to another scene or other parameters (fingerprint \

@@ -57,7 +57,7 @@ fn square_input(dx: f64) -> BodyInput<2> {
 fn coupled(threads: usize, integrator: Integrator) -> Coupled {
     let mut cfg = Config::<2>::new(0.01, DT);
     cfg.threads = threads;
-    cfg.integrator = integrator;
+    cfg.solver.integrator = integrator;
     let fluid = Simulation::new(drop_input(0.01), Domain::open(), cfg).unwrap();
     let mut ecfg = ElasticConfig::<2>::new(0.01, DT);
     ecfg.threads = threads;

@@ -423,9 +423,9 @@ fn core_drop(smooth: bool, dt: f64) -> (f64, f64, f64) {
     let (a, b) = (n / 2, n / 2 + 1);
     input.positions[b] = input.positions[a] + Vector::<2>::new(0.3 * dx, 0.0);
     let mut cfg = Config::<2>::new(dx, dt);
-    cfg.core_radius = 0.5;
-    cfg.core_pressure = 2000.0;
-    cfg.core_smooth = smooth;
+    cfg.physics.core_radius = 0.5;
+    cfg.physics.core_pressure = 2000.0;
+    cfg.physics.core_smooth = smooth;
     cfg.threads = 2;
     let mut sim = Simulation::new(input, Domain::open(), cfg).unwrap();
     sim.advance((0.1 / dt).round() as u64).unwrap();
@@ -476,17 +476,17 @@ fn core_repulsion_keeps_energy_and_momentum_and_parts_close_particles() {
     assert!(r1 > 0.5, "the pair stayed at {r1} dx (from 0.3 dx)");
     let dx = 0.05;
     let mut cfg = Config::<2>::new(dx, 1e-3);
-    cfg.core_radius = 0.5;
-    cfg.core_pressure = 0.0;
+    cfg.physics.core_radius = 0.5;
+    cfg.physics.core_pressure = 0.0;
     assert!(Simulation::new(spinning_drop(6, dx), Domain::open(), cfg).is_ok());
     let mut bad = Config::<2>::new(dx, 1e-3);
-    bad.core_radius = 1.0;
+    bad.physics.core_radius = 1.0;
     let e = Simulation::new(spinning_drop(2, dx), Domain::open(), bad)
         .err()
         .unwrap();
     assert!(e.to_string().contains("core radius"), "{e}");
     let mut bad = Config::<2>::new(dx, 1e-3);
-    bad.core_pressure = f64::NAN;
+    bad.physics.core_pressure = f64::NAN;
     let e = Simulation::new(spinning_drop(2, dx), Domain::open(), bad)
         .err()
         .unwrap();
@@ -534,7 +534,7 @@ fn standing_wave_sim<const D: usize>(scene: &StandingWave, dt: f64, planar: bool
         walls.push((1, -scene.depth, -1, scene.wall_layers));
     }
     let mut cfg = Config::<D>::new(scene.spacing, dt);
-    cfg.gravity[1] = -9.81;
+    cfg.physics.gravity[1] = -9.81;
     cfg.threads = 2;
     Simulation::with_planar_walls(input, domain, cfg, walls).unwrap()
 }
@@ -693,9 +693,9 @@ fn newton_failure_names_the_step_and_keeps_the_last_good_state() {
     };
     let (input, domain) = scene.build::<2>().unwrap();
     let mut cfg = Config::<2>::new(0.1, 4e-3);
-    cfg.gravity[1] = -9.81;
-    cfg.max_newton = 1;
-    cfg.tolerance = 1e-14;
+    cfg.physics.gravity[1] = -9.81;
+    cfg.solver.max_newton = 1;
+    cfg.solver.tolerance = 1e-14;
     let mut sim = Simulation::new(input, domain, cfg).unwrap();
     let before = sim.positions();
     let err = sim.advance(5).unwrap_err();
@@ -747,7 +747,7 @@ fn bad_input_is_rejected_with_named_errors() {
     c.dt = -1.0;
     is_invalid(Simulation::new(ok(), Domain::open(), c), "dt");
     let mut c = cfg();
-    c.support = 0.5;
+    c.physics.support = 0.5;
     is_invalid(Simulation::new(ok(), Domain::open(), c), "support");
     let mut a = ok();
     a.kinds = vec![Kind::Wall; a.kinds.len()];
@@ -759,7 +759,7 @@ fn bad_input_is_rejected_with_named_errors() {
     )
     .unwrap();
     let mut c = cfg();
-    c.support = 1.2;
+    c.physics.support = 1.2;
     is_invalid(Simulation::new(ok(), boxed, c), "outside the periodic box");
     let mut a = ok();
     a.masses.pop();
@@ -814,8 +814,8 @@ fn unilateral_dam_break_keeps_densities_below_rest_and_pressures_non_negative() 
     let dx = 0.05;
     let (input, domain) = dam_break(dx);
     let mut cfg = Config::<2>::new(dx, 2e-3);
-    cfg.gravity[1] = -9.81;
-    cfg.free_surface = hpm_core::FreeSurface::Unilateral;
+    cfg.physics.gravity[1] = -9.81;
+    cfg.physics.free_surface = hpm_core::FreeSurface::Unilateral;
     cfg.threads = 2;
     let mut sim = Simulation::new(input, domain, cfg).unwrap();
     let rest = sim.rest_density_internal()[0];
@@ -869,7 +869,7 @@ fn results_do_not_depend_on_the_thread_count() {
     let run = |threads: usize| {
         let (input, domain) = scene.build::<2>().unwrap();
         let mut cfg = Config::<2>::new(0.1, 4e-3);
-        cfg.gravity[1] = -9.81;
+        cfg.physics.gravity[1] = -9.81;
         cfg.threads = threads;
         let mut sim = Simulation::new(input, domain, cfg).unwrap();
         sim.advance(40).unwrap();
@@ -925,10 +925,10 @@ fn rattle_is_second_order_and_the_composition_fourth_order() {
     let run = |integrator: hpm_core::Integrator, dt: f64| {
         let (input, domain) = scene.build::<2>().unwrap();
         let mut cfg = Config::<2>::new(scene.spacing, dt);
-        cfg.gravity[1] = -9.81;
-        cfg.kernel = KernelKind::WendlandC4;
-        cfg.tolerance = 1e-13;
-        cfg.integrator = integrator;
+        cfg.physics.gravity[1] = -9.81;
+        cfg.physics.kernel = KernelKind::WendlandC4;
+        cfg.solver.tolerance = 1e-13;
+        cfg.solver.integrator = integrator;
         let mut sim = Simulation::new(input, domain, cfg).unwrap();
         sim.advance((t_end / dt).round() as u64).unwrap();
         sim.positions()
@@ -1037,7 +1037,7 @@ fn a_restored_checkpoint_continues_bit_for_bit() {
     let wave = |threads: usize| {
         let (input, domain) = scene.build::<2>().unwrap();
         let mut cfg = Config::<2>::new(0.1, 4e-3);
-        cfg.gravity[1] = -9.81;
+        cfg.physics.gravity[1] = -9.81;
         cfg.threads = threads;
         Simulation::new(input, domain, cfg).unwrap()
     };
@@ -1046,8 +1046,8 @@ fn a_restored_checkpoint_continues_bit_for_bit() {
     let dam = |threads: usize| {
         let (input, domain) = dam_break(0.05);
         let mut cfg = Config::<2>::new(0.05, 2e-3);
-        cfg.gravity[1] = -9.81;
-        cfg.free_surface = hpm_core::FreeSurface::Unilateral;
+        cfg.physics.gravity[1] = -9.81;
+        cfg.physics.free_surface = hpm_core::FreeSurface::Unilateral;
         cfg.threads = threads;
         Simulation::new(input, domain, cfg).unwrap()
     };
@@ -1056,9 +1056,9 @@ fn a_restored_checkpoint_continues_bit_for_bit() {
     let cg = |threads: usize| {
         let (input, domain) = scene.build::<2>().unwrap();
         let mut cfg = Config::<2>::new(0.1, 4e-3);
-        cfg.gravity[1] = -9.81;
-        cfg.linear_solver = hpm_core::LinearSolverKind::Cg;
-        cfg.integrator = hpm_core::Integrator::Yoshida4;
+        cfg.physics.gravity[1] = -9.81;
+        cfg.solver.linear_solver = hpm_core::LinearSolverKind::Cg;
+        cfg.solver.integrator = hpm_core::Integrator::Yoshida4;
         cfg.threads = threads;
         Simulation::new(input, domain, cfg).unwrap()
     };
@@ -1068,10 +1068,10 @@ fn a_restored_checkpoint_continues_bit_for_bit() {
     let core = |threads: usize| {
         let (input, domain) = dam_break(0.05);
         let mut cfg = Config::<2>::new(0.05, 2e-3);
-        cfg.gravity[1] = -9.81;
-        cfg.free_surface = hpm_core::FreeSurface::Unilateral;
-        cfg.core_radius = 0.95;
-        cfg.core_pressure = 200.0;
+        cfg.physics.gravity[1] = -9.81;
+        cfg.physics.free_surface = hpm_core::FreeSurface::Unilateral;
+        cfg.physics.core_radius = 0.95;
+        cfg.physics.core_pressure = 200.0;
         cfg.threads = threads;
         Simulation::new(input, domain, cfg).unwrap()
     };
@@ -1095,9 +1095,9 @@ fn the_symbolic_analysis_is_kept_across_list_rebuilds_and_resumes_bit_for_bit() 
     let wave = |threads: usize, reuse: u64| {
         let (input, domain) = scene.build::<2>().unwrap();
         let mut cfg = Config::<2>::new(0.1, 4e-3);
-        cfg.gravity[1] = -9.81;
+        cfg.physics.gravity[1] = -9.81;
         cfg.skin = 0.05;
-        cfg.symbolic_reuse = reuse;
+        cfg.solver.symbolic_reuse = reuse;
         cfg.threads = threads;
         Simulation::new(input, domain, cfg).unwrap()
     };
@@ -1153,7 +1153,7 @@ fn a_checkpoint_of_another_scene_is_refused() {
     let make = |dt: f64| {
         let (input, domain) = scene.build::<2>().unwrap();
         let mut cfg = Config::<2>::new(0.1, dt);
-        cfg.gravity[1] = -9.81;
+        cfg.physics.gravity[1] = -9.81;
         Simulation::new(input, domain, cfg).unwrap()
     };
     let mut a = make(4e-3);
@@ -1244,19 +1244,19 @@ fn random_hostile_input_gives_errors_never_panics() {
             })
             .collect();
         let mut cfg = Config::<2>::new(rng.value(dx), rng.value(1e-3));
-        cfg.support = rng.value(2.5);
-        cfg.tolerance = rng.value(1e-10);
+        cfg.physics.support = rng.value(2.5);
+        cfg.solver.tolerance = rng.value(1e-10);
         cfg.skin = rng.value(0.3);
-        cfg.gravity = Vector::<2>::new(0.0, rng.value(-9.81));
+        cfg.physics.gravity = Vector::<2>::new(0.0, rng.value(-9.81));
         let hostile = rng.1 > 0.1;
         let pick = |rng: &mut Rng, k: u64| if hostile { rng.below(k) as usize } else { 2 };
-        cfg.max_newton = [0, 1, 50, 100_000][pick(&mut rng, 4)];
+        cfg.solver.max_newton = [0, 1, 50, 100_000][pick(&mut rng, 4)];
         cfg.threads = [0, 1, 2, 5000][pick(&mut rng, 4)];
         if rng.below(3) == 0 {
-            cfg.free_surface = hpm_core::FreeSurface::Unilateral;
+            cfg.physics.free_surface = hpm_core::FreeSurface::Unilateral;
         }
         if rng.below(3) == 0 {
-            cfg.linear_solver = hpm_core::LinearSolverKind::Cg;
+            cfg.solver.linear_solver = hpm_core::LinearSolverKind::Cg;
         }
         let domain = if rng.below(3) == 0 {
             let hi = rng.value(1.2);
@@ -1334,8 +1334,8 @@ fn reference_unilateral_mode_releases_a_particle_thrown_off_the_surface() {
     input.velocities[top] = Vector::<2>::new(0.0, 3.0);
     let y0 = input.positions[top][1];
     let mut cfg = Config::<2>::new(0.1, 2e-3);
-    cfg.gravity[1] = -9.81;
-    cfg.free_surface = hpm_core::FreeSurface::ReferenceUnilateral;
+    cfg.physics.gravity[1] = -9.81;
+    cfg.physics.free_surface = hpm_core::FreeSurface::ReferenceUnilateral;
     cfg.threads = 2;
     let mut sim = Simulation::new(input, domain, cfg).unwrap();
     // Every particle starts on its constraint: the initial densities are the bounds.

@@ -58,11 +58,11 @@ struct Args {
     contact_stiffness: Option<f64>,
     contact_distance: f64,
     walls: Vec<(Vec<f64>, f64)>,
-    tolerance: f64,
-    max_newton: usize,
-    exact_newton_after: usize,
-    integrator: Integrator,
-    anderson: usize,
+    tolerance: Option<f64>,
+    max_newton: Option<usize>,
+    exact_newton_after: Option<usize>,
+    integrator: Option<Integrator>,
+    anderson: Option<usize>,
     threads: usize,
 }
 
@@ -89,11 +89,13 @@ fn build<const D: usize>(
     cfg.hourglass = a.hourglass;
     cfg.contact_stiffness = a.contact_stiffness;
     cfg.contact_distance = a.contact_distance;
-    cfg.solver.tolerance = a.tolerance;
-    cfg.solver.max_newton = a.max_newton;
-    cfg.solver.exact_newton_after = a.exact_newton_after;
-    cfg.solver.integrator = a.integrator;
-    cfg.solver.anderson = a.anderson;
+    // Solver options left out keep the core's one set of defaults (`SolverOptions`).
+    let o = &mut cfg.solver;
+    o.tolerance = a.tolerance.unwrap_or(o.tolerance);
+    o.max_newton = a.max_newton.unwrap_or(o.max_newton);
+    o.exact_newton_after = a.exact_newton_after.unwrap_or(o.exact_newton_after);
+    o.integrator = a.integrator.unwrap_or(o.integrator);
+    o.anderson = a.anderson.unwrap_or(o.anderson);
     cfg.threads = a.threads;
     for (w, (normal, offset)) in a.walls.into_iter().enumerate() {
         if normal.len() != D {
@@ -241,8 +243,8 @@ impl ElasticSimulation {
         positions, velocities, masses, *, dt, spacing, material="neo_hookean".to_string(),
         density, youngs_modulus, poisson_ratio, body=None, prescribed=None, gravity=None,
         support=2.5, kernel="wendland_c2".to_string(), hourglass=0.1, contact_stiffness=None,
-        contact_distance=1.0, walls=None, tolerance=1e-10, max_newton=50, exact_newton_after=10,
-        integrator="rattle".to_string(), anderson=4, threads=0
+        contact_distance=1.0, walls=None, tolerance=None, max_newton=None, exact_newton_after=None,
+        integrator=None, anderson=None, threads=0
     ))]
     #[allow(clippy::too_many_arguments)]
     fn new(
@@ -264,11 +266,11 @@ impl ElasticSimulation {
         contact_stiffness: Option<f64>,
         contact_distance: f64,
         walls: Option<Vec<(Vec<f64>, f64)>>,
-        tolerance: f64,
-        max_newton: usize,
-        exact_newton_after: usize,
-        integrator: String,
-        anderson: usize,
+        tolerance: Option<f64>,
+        max_newton: Option<usize>,
+        exact_newton_after: Option<usize>,
+        integrator: Option<String>,
+        anderson: Option<usize>,
         threads: usize,
     ) -> PyResult<Self> {
         let positions: PyArrayLike2<'_, f64, AllowTypeChange> =
@@ -343,7 +345,10 @@ impl ElasticSimulation {
             tolerance,
             max_newton,
             exact_newton_after,
-            integrator: Integrator::parse(&integrator).map_err(to_py)?,
+            integrator: integrator
+                .map(|n| Integrator::parse(&n))
+                .transpose()
+                .map_err(to_py)?,
             anderson,
             threads,
         };

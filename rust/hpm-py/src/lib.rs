@@ -241,21 +241,16 @@ fn build<const D: usize>(
     let hi = vector::<D>(&box_hi, "box_hi", Vector::<D>::zeros())?;
     let domain = Domain::new(lo, hi, per).map_err(to_py)?;
     let mut cfg = Config::<D>::new(config.spacing, config.dt);
-    cfg.gravity = vector::<D>(&gravity, "gravity", Vector::<D>::zeros())?;
-    cfg.kernel = KernelKind::parse(&config.kernel).map_err(to_py)?;
-    cfg.support = config.support;
-    cfg.tolerance = config.tolerance;
-    cfg.max_newton = config.max_newton;
-    cfg.free_surface = FreeSurface::parse(&config.free_surface).map_err(to_py)?;
-    cfg.rest_density = config.rest_density;
-    cfg.linear_solver = LinearSolverKind::parse(&config.linear_solver).map_err(to_py)?;
-    cfg.ordering = FactorOrdering::parse(&config.ordering).map_err(to_py)?;
+    cfg.physics.gravity = vector::<D>(&gravity, "gravity", Vector::<D>::zeros())?;
+    cfg.physics.kernel = KernelKind::parse(&config.kernel).map_err(to_py)?;
+    cfg.physics.support = config.support;
+    cfg.physics.free_surface = FreeSurface::parse(&config.free_surface).map_err(to_py)?;
+    cfg.physics.rest_density = config.rest_density;
     cfg.skin = config.skin;
     cfg.threads = config.threads;
-    cfg.integrator = Integrator::parse(&config.integrator).map_err(to_py)?;
-    cfg.core_radius = config.core_radius;
-    cfg.core_pressure = config.core_pressure;
-    cfg.core_smooth = match config.core_shape.as_str() {
+    cfg.physics.core_radius = config.core_radius;
+    cfg.physics.core_pressure = config.core_pressure;
+    cfg.physics.core_smooth = match config.core_shape.as_str() {
         "cusp" => false,
         "smooth" => true,
         other => {
@@ -264,10 +259,35 @@ fn build<const D: usize>(
             )))
         }
     };
-    cfg.symbolic_reuse = config.symbolic_reuse;
-    cfg.single_precision_solves = config.single_precision_solves;
-    cfg.single_precision_factor = config.single_precision_factor;
-    cfg.refactor_newton = config.refactor_newton;
+    // Solver options left out keep the core's one set of defaults (`SolverOptions`).
+    let o = &mut cfg.solver;
+    if let Some(v) = config.tolerance {
+        o.tolerance = v;
+    }
+    if let Some(v) = config.max_newton {
+        o.max_newton = v;
+    }
+    if let Some(v) = &config.linear_solver {
+        o.linear_solver = LinearSolverKind::parse(v).map_err(to_py)?;
+    }
+    if let Some(v) = &config.ordering {
+        o.ordering = FactorOrdering::parse(v).map_err(to_py)?;
+    }
+    if let Some(v) = &config.integrator {
+        o.integrator = Integrator::parse(v).map_err(to_py)?;
+    }
+    if let Some(v) = config.symbolic_reuse {
+        o.symbolic_reuse = v;
+    }
+    if let Some(v) = config.single_precision_solves {
+        o.single_precision_solves = v;
+    }
+    if let Some(v) = config.single_precision_factor {
+        o.single_precision_factor = v;
+    }
+    if let Some(v) = config.refactor_newton {
+        o.refactor_newton = v;
+    }
     let input = ParticleInput {
         positions: q,
         velocities: v,
@@ -283,22 +303,22 @@ struct ConfigArgs {
     spacing: f64,
     kernel: String,
     support: f64,
-    tolerance: f64,
-    max_newton: usize,
+    tolerance: Option<f64>,
+    max_newton: Option<usize>,
     free_surface: String,
     rest_density: Option<f64>,
-    linear_solver: String,
-    ordering: String,
+    linear_solver: Option<String>,
+    ordering: Option<String>,
     skin: f64,
     threads: usize,
-    integrator: String,
+    integrator: Option<String>,
     core_radius: f64,
     core_pressure: f64,
     core_shape: String,
-    symbolic_reuse: u64,
-    single_precision_solves: bool,
-    single_precision_factor: bool,
-    refactor_newton: u32,
+    symbolic_reuse: Option<u64>,
+    single_precision_solves: Option<bool>,
+    single_precision_factor: Option<bool>,
+    refactor_newton: Option<u32>,
 }
 
 fn vec2d<'py, const D: usize>(
@@ -345,6 +365,7 @@ fn state_dict<'py, const D: usize>(
 ) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     d.set_item("dim", D)?;
+    d.set_item("format", c.format)?;
     d.set_item("fingerprint", c.fingerprint)?;
     d.set_item("step", c.step)?;
     d.set_item("time", c.time)?;
@@ -461,6 +482,12 @@ fn checkpoint_from<const D: usize>(state: &Bound<'_, PyAny>) -> PyResult<hpm_cor
         None
     };
     Ok(hpm_core::Checkpoint {
+        // (Absent from checkpoints of format 1, which the core refuses by name.)
+        format: if has_item(state, "format") {
+            state_scalar(state, "format", "int")?
+        } else {
+            1
+        },
         fingerprint: state_scalar(state, "fingerprint", "int")?,
         step: state_scalar(state, "step", "int")?,
         time: state_scalar(state, "time", "float")?,
@@ -492,13 +519,13 @@ impl Simulation {
     #[pyo3(signature = (
         positions, velocities, masses, kinds, *, dt, spacing, box_lo=None, box_hi=None,
         periodic=None, gravity=None, kernel="wendland_c2".to_string(), support=2.5,
-        tolerance=1e-10, max_newton=50, free_surface="reference".to_string(),
-        rest_density=None, linear_solver="cholesky".to_string(), skin=0.3, threads=0,
-        volumes=None, planar_walls=None, integrator="rattle".to_string(),
-        ordering="nested-dissection".to_string(), core_radius=0.0, core_pressure=0.0,
+        tolerance=None, max_newton=None, free_surface="reference".to_string(),
+        rest_density=None, linear_solver=None, skin=0.3, threads=0,
+        volumes=None, planar_walls=None, integrator=None,
+        ordering=None, core_radius=0.0, core_pressure=0.0,
         core_shape="cusp".to_string(),
-        symbolic_reuse=1, single_precision_solves=true, single_precision_factor=false,
-        refactor_newton=0
+        symbolic_reuse=None, single_precision_solves=None, single_precision_factor=None,
+        refactor_newton=None
     ))]
     #[allow(clippy::too_many_arguments)]
     fn new(
@@ -515,24 +542,24 @@ impl Simulation {
         gravity: Option<Vec<f64>>,
         kernel: String,
         support: f64,
-        tolerance: f64,
-        max_newton: usize,
+        tolerance: Option<f64>,
+        max_newton: Option<usize>,
         free_surface: String,
         rest_density: Option<f64>,
-        linear_solver: String,
+        linear_solver: Option<String>,
         skin: f64,
         threads: usize,
         volumes: Option<&Bound<'_, PyAny>>,
         planar_walls: Option<Vec<(usize, f64, i32, usize)>>,
-        integrator: String,
-        ordering: String,
+        integrator: Option<String>,
+        ordering: Option<String>,
         core_radius: f64,
         core_pressure: f64,
         core_shape: String,
-        symbolic_reuse: u64,
-        single_precision_solves: bool,
-        single_precision_factor: bool,
-        refactor_newton: u32,
+        symbolic_reuse: Option<u64>,
+        single_precision_solves: Option<bool>,
+        single_precision_factor: Option<bool>,
+        refactor_newton: Option<u32>,
     ) -> PyResult<Self> {
         let positions: PyArrayLike2<'_, f64, AllowTypeChange> =
             real_numbers(positions, "positions", false)?.extract()?;
@@ -829,26 +856,26 @@ impl Simulation {
         d.set_item("dim", self.dim())?;
         with_sim!(self, s => {
             let c = s.config();
-            d.set_item("spacing", c.spacing)?;
-            d.set_item("support", c.support)?;
+            d.set_item("spacing", c.physics.spacing)?;
+            d.set_item("support", c.physics.support)?;
             d.set_item("support_radius", s.kernel().radius())?;
-            d.set_item("kernel", c.kernel.name())?;
+            d.set_item("kernel", c.physics.kernel.name())?;
             d.set_item("dt", c.dt)?;
-            d.set_item("tolerance", c.tolerance)?;
-            d.set_item("free_surface", c.free_surface.name())?;
-            d.set_item("linear_solver", c.linear_solver.name())?;
-            d.set_item("ordering", c.ordering.name())?;
-            d.set_item("integrator", c.integrator.name())?;
-            d.set_item("core_radius", c.core_radius)?;
-            d.set_item("core_pressure", c.core_pressure)?;
-            d.set_item("core_shape", if c.core_smooth { "smooth" } else { "cusp" })?;
+            d.set_item("tolerance", c.solver.tolerance)?;
+            d.set_item("free_surface", c.physics.free_surface.name())?;
+            d.set_item("linear_solver", c.solver.linear_solver.name())?;
+            d.set_item("ordering", c.solver.ordering.name())?;
+            d.set_item("integrator", c.solver.integrator.name())?;
+            d.set_item("core_radius", c.physics.core_radius)?;
+            d.set_item("core_pressure", c.physics.core_pressure)?;
+            d.set_item("core_shape", if c.physics.core_smooth { "smooth" } else { "cusp" })?;
             d.set_item("skin", c.skin)?;
-            d.set_item("symbolic_reuse", c.symbolic_reuse)?;
-            d.set_item("single_precision_solves", c.single_precision_solves)?;
-            d.set_item("single_precision_factor", c.single_precision_factor)?;
-            d.set_item("refactor_newton", c.refactor_newton)?;
+            d.set_item("symbolic_reuse", c.solver.symbolic_reuse)?;
+            d.set_item("single_precision_solves", c.solver.single_precision_solves)?;
+            d.set_item("single_precision_factor", c.solver.single_precision_factor)?;
+            d.set_item("refactor_newton", c.solver.refactor_newton)?;
             d.set_item("threads", c.threads)?;
-            d.set_item("gravity", c.gravity.as_slice().to_vec())?;
+            d.set_item("gravity", c.physics.gravity.as_slice().to_vec())?;
             d.set_item("n_particles", s.n_particles())?;
             d.set_item("n_fluid", s.n_fluid())?;
             d.set_item("neighbor_rebuilds", s.rebuilds())?;

@@ -47,11 +47,24 @@ pub struct FactorCheckpoint<const D: usize> {
     pub rebuilds_since_analysis: u64,
 }
 
+/// The layout of [`Checkpoint`] and of the fingerprints it is checked by: 1 was the
+/// layout before the one integrator (no field), 2 the present one.
+pub const CHECKPOINT_FORMAT: u32 = 2;
+
+/// FNV-1a, 64 bit, of a text (the fingerprints of a scene's parameters).
+pub fn fnv1a(text: &str) -> u64 {
+    text.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+        (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3)
+    })
+}
+
 /// Everything that determines the rest of a run: restoring it into a simulation built from
 /// the same scene and parameters continues bit for bit as the uninterrupted run would.
 /// Arrays cover the mobile particles (positions, momenta) and the constraints.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Checkpoint<const D: usize> {
+    /// [`CHECKPOINT_FORMAT`] of the build that wrote it.
+    pub format: u32,
     /// A hash of the scene and parameters; restoring into another scene is refused.
     pub fingerprint: u64,
     pub step: u64,

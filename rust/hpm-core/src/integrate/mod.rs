@@ -19,5 +19,5 @@ mod newton;
 mod options;
 mod restart;
 
-pub use engine::{thread_pool, Checkpoint, Engine, FactorCheckpoint};
+pub use engine::{fnv1a, thread_pool, Checkpoint, Engine, FactorCheckpoint, CHECKPOINT_FORMAT};
 pub use options::{Integrator, SolverOptions, YOSHIDA4};

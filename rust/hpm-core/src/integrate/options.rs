@@ -74,7 +74,9 @@ pub struct SolverOptions {
     pub single_precision_solves: bool,
     /// Run the tree-parallel factorisation itself in single precision (a non-positive
     /// pivot is redone in double precision, and a stage whose Newton iteration fails with
-    /// a single-precision factor is redone once with a double-precision one).
+    /// a single-precision factor is redone once with a double-precision one). On by
+    /// default: the paper's case and the accurate preset meet their targets with it
+    /// (`docs/method.md`), at half the factorisation's time.
     pub single_precision_factor: bool,
     pub integrator: Integrator,
     /// Anderson-acceleration window of the Newton iteration (0: plain quasi-Newton).
@@ -98,7 +100,7 @@ impl Default for SolverOptions {
             refactor_max_age: 200,
             symbolic_reuse: 1,
             single_precision_solves: true,
-            single_precision_factor: false,
+            single_precision_factor: true,
             integrator: Integrator::Rattle,
             anderson: 4,
             exact_newton_after: 10,

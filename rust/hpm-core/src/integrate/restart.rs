@@ -1,6 +1,6 @@
 //! Checkpoints, state changes and accessors of the engine, for every system alike.
 
-use super::engine::{Checkpoint, Engine, FactorCheckpoint};
+use super::engine::{Checkpoint, Engine, FactorCheckpoint, CHECKPOINT_FORMAT};
 use crate::diagnostics::PhaseTimers;
 use crate::error::{invalid, Result};
 use crate::linalg::constraint::{FactorState, Precond, SolveContext};
@@ -29,6 +29,7 @@ impl<S: ConstrainedSystem<D>, const D: usize> Engine<S, D> {
         let s = &self.state;
         let c = &self.solver.counts;
         Checkpoint {
+            format: CHECKPOINT_FORMAT,
             fingerprint,
             step: s.step,
             time: s.time,
