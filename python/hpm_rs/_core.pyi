@@ -244,6 +244,12 @@ class ElasticSimulation:
     def step(self, n: int = 1) -> None:
         """Advance ``n`` steps with the GIL released; Ctrl-C stops between steps. A failed
         step raises a ``SimulationError`` subclass and leaves the last good state."""
+    def zero_momenta(self) -> None:
+        """Set every momentum to zero."""
+    def kinetic_energy(self) -> float:
+        """Kinetic energy of the particles, J."""
+    def relax(self, steps: int) -> int:
+        """Relaxation by kinetic damping over ``steps`` steps; returns the number of resets."""
     def reverse_momenta(self) -> None:
         """Negate every momentum (time reversal: stepping on retraces the trajectory)."""
     def potential_and_gradient(self, positions: ArrayLike) -> tuple[float, NDArray[np.float64]]:

@@ -1,10 +1,10 @@
 //! Python class `ElasticSimulation`: hyperelastic Hamiltonian particle solids
 //! (`hpm_core::elastic`), 2D (plane strain) and 3D.
 
+use crate::engine::{with_dim, Dims};
 use crate::{real_numbers, rows, to_py, vec2d};
 use hpm_core::elastic::{
-    BodyInput, ElasticConfig, ElasticDiagnostics, ElasticSimulation as Core, ElasticState,
-    Material, MaterialKind, Wall,
+    BodyInput, ElasticConfig, ElasticSimulation as Core, ElasticState, Material, MaterialKind, Wall,
 };
 use hpm_core::{Integrator, KernelKind, Vector};
 use numpy::{
@@ -15,28 +15,7 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-enum Inner {
-    D2(Box<Core<2>>),
-    D3(Box<Core<3>>),
-}
-
-macro_rules! with_el {
-    ($self:expr, $s:ident => $body:expr) => {
-        match &$self.inner {
-            Inner::D2($s) => $body,
-            Inner::D3($s) => $body,
-        }
-    };
-}
-
-macro_rules! with_el_mut {
-    ($self:expr, $s:ident => $body:expr) => {
-        match &mut $self.inner {
-            Inner::D2($s) => $body,
-            Inner::D3($s) => $body,
-        }
-    };
-}
+type Inner = Dims<Core<2>, Core<3>>;
 
 /// Hyperelastic particle bodies (Störmer–Verlet; RATTLE for the incompressible material).
 #[pyclass(module = "hpm_rs._core")]
@@ -117,42 +96,6 @@ fn build<const D: usize>(
         prescribed: a.prescribed,
     };
     Core::new(input, a.material, cfg).map_err(to_py)
-}
-
-fn history_dict<'py>(py: Python<'py>, h: &[ElasticDiagnostics]) -> PyResult<Bound<'py, PyDict>> {
-    let d = PyDict::new(py);
-    macro_rules! col {
-        ($name:expr, $f:expr) => {
-            d.set_item(
-                $name,
-                h.iter().map($f).collect::<Vec<f64>>().into_pyarray(py),
-            )?;
-        };
-    }
-    col!("step", |x| x.step as f64);
-    col!("time", |x| x.time);
-    col!("e_kinetic", |x| x.e_kinetic);
-    col!("e_strain", |x| x.e_strain);
-    col!("e_hourglass", |x| x.e_hourglass);
-    col!("e_potential", |x| x.e_potential);
-    col!("e_total", |x| x.e_total);
-    for (k, axis) in ["x", "y", "z"].iter().enumerate() {
-        col!(format!("momentum_{axis}"), |x| x.momentum[k]);
-        col!(format!("angular_momentum_{axis}"), |x| x.angular_momentum
-            [k]);
-    }
-    let m: Vec<f64> = h.iter().flat_map(|x| x.momentum).collect();
-    d.set_item("momentum", m.into_pyarray(py).reshape([h.len(), 3])?)?;
-    let l: Vec<f64> = h.iter().flat_map(|x| x.angular_momentum).collect();
-    d.set_item(
-        "angular_momentum",
-        l.into_pyarray(py).reshape([h.len(), 3])?,
-    )?;
-    col!("residual_max", |x| x.residual_max);
-    col!("newton_iterations", |x| x.newton_iterations as f64);
-    col!("contact_pairs", |x| x.contact_pairs as f64);
-    col!("min_jacobian", |x| x.min_jacobian);
-    Ok(d)
 }
 
 /// What a state must match to be loaded: particle count, dimension, dt, spacing, the
@@ -236,8 +179,7 @@ fn load<const D: usize>(sim: &mut Core<D>, d: &Bound<'_, PyDict>) -> PyResult<()
     sim.load_state(state).map_err(to_py)
 }
 
-#[pymethods]
-impl ElasticSimulation {
+crate::engine::engine_class!(ElasticSimulation {
     #[new]
     #[pyo3(signature = (
         positions, velocities, masses, *, dt, spacing, material="neo_hookean".to_string(),
@@ -353,8 +295,8 @@ impl ElasticSimulation {
             threads,
         };
         let inner = match shape.get(1) {
-            Some(2) => Inner::D2(Box::new(build::<2>(&positions, &velocities, args)?)),
-            Some(3) => Inner::D3(Box::new(build::<3>(&positions, &velocities, args)?)),
+            Some(2) => Dims::D2(Box::new(build::<2>(&positions, &velocities, args)?)),
+            Some(3) => Dims::D3(Box::new(build::<3>(&positions, &velocities, args)?)),
             _ => {
                 return Err(PyValueError::new_err(format!(
                     "positions must have shape (N, 2) or (N, 3), got {shape:?}"
@@ -365,67 +307,48 @@ impl ElasticSimulation {
     }
 
     #[getter]
-    fn dim(&self) -> usize {
-        match self.inner {
-            Inner::D2(_) => 2,
-            Inner::D3(_) => 3,
-        }
-    }
-    #[getter]
     fn n_particles(&self) -> usize {
-        with_el!(self, s => s.n_particles())
-    }
-    #[getter]
-    fn time(&self) -> f64 {
-        with_el!(self, s => s.time())
-    }
-    #[getter]
-    fn step_count(&self) -> u64 {
-        with_el!(self, s => s.step_count())
-    }
-    #[getter]
-    fn dt(&self) -> f64 {
-        with_el!(self, s => s.config().dt)
+        with_dim!(&self.inner, s => s.n_particles())
     }
     #[getter]
     fn positions<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        with_el!(self, s => vec2d(py, s.positions()))
+        with_dim!(&self.inner, s => vec2d(py, s.positions()))
     }
     #[getter]
     fn velocities<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        with_el!(self, s => vec2d(py, &s.velocities()))
+        with_dim!(&self.inner, s => vec2d(py, &s.velocities()))
     }
     #[getter]
     fn masses<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        with_el!(self, s => s.masses().to_vec().into_pyarray(py))
+        with_dim!(&self.inner, s => s.masses().to_vec().into_pyarray(py))
     }
     #[getter]
     fn volumes<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        with_el!(self, s => s.volumes().to_vec().into_pyarray(py))
+        with_dim!(&self.inner, s => s.volumes().to_vec().into_pyarray(py))
     }
     #[getter]
     fn body<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<i64>> {
-        with_el!(self, s => s.bodies().iter().map(|&b| b as i64).collect::<Vec<_>>().into_pyarray(py))
+        with_dim!(&self.inner, s => s.bodies().iter().map(|&b| b as i64).collect::<Vec<_>>().into_pyarray(py))
     }
     #[getter]
     fn prescribed<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<bool>> {
-        with_el!(self, s => s.prescribed().into_pyarray(py))
+        with_dim!(&self.inner, s => s.prescribed().into_pyarray(py))
     }
     /// Multipliers of `J_i − 1 = 0` (one per free particle; empty without constraints).
     #[getter]
     fn multipliers<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        with_el!(self, s => s.multipliers().to_vec().into_pyarray(py))
+        with_dim!(&self.inner, s => s.multipliers().to_vec().into_pyarray(py))
     }
     /// `J_i = det F_i` at the current positions.
     #[getter]
     fn jacobians<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        with_el!(self, s => s.jacobians().into_pyarray(py))
+        with_dim!(&self.inner, s => s.jacobians().into_pyarray(py))
     }
     /// `F_i`, shape (N, D, D).
     #[getter]
     fn deformation_gradients<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray3<f64>>> {
         let d = self.dim();
-        with_el!(self, s => {
+        with_dim!(&self.inner, s => {
             let f = s.deformation_gradients();
             let mut flat = Vec::with_capacity(f.len() * d * d);
             for m in &f {
@@ -439,22 +362,6 @@ impl ElasticSimulation {
         })
     }
 
-    /// Advance `n` steps with the GIL released; Ctrl-C stops between steps.
-    #[pyo3(signature = (n=1))]
-    fn step(&mut self, py: Python<'_>, n: u64) -> PyResult<()> {
-        for _ in 0..n {
-            let r = with_el_mut!(self, s => py.detach(|| s.step_once()));
-            r.map_err(to_py)?;
-            py.check_signals()?;
-        }
-        Ok(())
-    }
-
-    /// Negate every momentum (time reversal: stepping on retraces the trajectory).
-    fn reverse_momenta(&mut self) {
-        with_el_mut!(self, s => s.reverse_momenta())
-    }
-
     /// `(U, ∂U/∂q)` at arbitrary positions (strain + hourglass + gravity + contact/walls).
     fn potential_and_gradient<'py>(
         &self,
@@ -463,12 +370,12 @@ impl ElasticSimulation {
     ) -> PyResult<(f64, Bound<'py, PyArray2<f64>>)> {
         let n = self.n_particles();
         match &self.inner {
-            Inner::D2(s) => {
+            Dims::D2(s) => {
                 let q = rows::<2>(&positions, "positions", Some(n))?;
                 let (u, g) = py.detach(|| s.potential_at(&q)).map_err(to_py)?;
                 Ok((u, vec2d(py, &g)?))
             }
-            Inner::D3(s) => {
+            Dims::D3(s) => {
                 let q = rows::<3>(&positions, "positions", Some(n))?;
                 let (u, g) = py.detach(|| s.potential_at(&q)).map_err(to_py)?;
                 Ok((u, vec2d(py, &g)?))
@@ -479,56 +386,22 @@ impl ElasticSimulation {
     /// The dynamic state (positions, momenta, multipliers, step_count, time): restoring it
     /// with `load_state` continues bitwise identically.
     fn state<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        with_el!(self, s => state_dict(py, s))
+        with_dim!(&self.inner, s => state_dict(py, s))
     }
 
     fn load_state(&mut self, state: &Bound<'_, PyDict>) -> PyResult<()> {
-        with_el_mut!(self, s => load(s, state))
+        with_dim!(&mut self.inner, s => load(s, state))
     }
 
-    fn diagnostics<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        with_el!(self, s => history_dict(py, s.history()))
-    }
-
+    /// The diagnostics of the current state as a dict of scalars.
     fn last_diagnostics<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        let d = PyDict::new(py);
-        with_el!(self, s => {
-            let x = s.measure();
-            d.set_item("step", x.step)?;
-            d.set_item("time", x.time)?;
-            d.set_item("e_kinetic", x.e_kinetic)?;
-            d.set_item("e_strain", x.e_strain)?;
-            d.set_item("e_hourglass", x.e_hourglass)?;
-            d.set_item("e_potential", x.e_potential)?;
-            d.set_item("e_total", x.e_total)?;
-            for (k, axis) in ["x", "y", "z"].iter().enumerate() {
-                d.set_item(format!("momentum_{axis}"), x.momentum[k])?;
-                d.set_item(format!("angular_momentum_{axis}"), x.angular_momentum[k])?;
-            }
-            d.set_item("residual_max", x.residual_max)?;
-            d.set_item("newton_iterations", x.newton_iterations)?;
-            d.set_item("contact_pairs", x.contact_pairs)?;
-            d.set_item("min_jacobian", x.min_jacobian)?;
-        });
-        Ok(d)
-    }
-
-    fn clear_diagnostics(&mut self) {
-        with_el_mut!(self, s => s.clear_history())
-    }
-
-    fn timers<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        let d = PyDict::new(py);
-        for (k, v) in with_el!(self, s => s.timers().entries()) {
-            d.set_item(k, v)?;
-        }
-        Ok(d)
+        with_dim!(&self.inner, s => crate::engine::record_dict(py, &s.measure()))
     }
 
     fn info<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let d = PyDict::new(py);
         d.set_item("dim", self.dim())?;
-        with_el!(self, s => {
+        with_dim!(&self.inner, s => {
             let c = s.config();
             let m = s.material();
             d.set_item("material", m.kind.name())?;
@@ -566,7 +439,7 @@ impl ElasticSimulation {
         });
         Ok(d)
     }
-}
+});
 
 /// Registers the class in the module.
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {

@@ -4,11 +4,14 @@
 //! GIL released, and core errors become Python exceptions.
 
 mod elastic;
+mod engine;
+
+use engine::{with_dim, Dims};
 
 use hpm_core::scenes::StandingWave;
 use hpm_core::{
     Config, Domain, FactorOrdering, FreeSurface, HpmError, Integrator, KernelKind, Kind,
-    LinearSolverKind, ParticleInput, StepDiagnostics, Vector,
+    LinearSolverKind, ParticleInput, Vector,
 };
 use numpy::{
     AllowTypeChange, IntoPyArray, PyArray1, PyArray2, PyArrayLike1, PyArrayLike2, PyArrayMethods,
@@ -100,28 +103,7 @@ fn full_csr_user_order(
     (indptr, indices, data)
 }
 
-enum Inner {
-    D2(Box<hpm_core::Simulation<2>>),
-    D3(Box<hpm_core::Simulation<3>>),
-}
-
-macro_rules! with_sim {
-    ($self:expr, $s:ident => $body:expr) => {
-        match &$self.inner {
-            Inner::D2($s) => $body,
-            Inner::D3($s) => $body,
-        }
-    };
-}
-
-macro_rules! with_sim_mut {
-    ($self:expr, $s:ident => $body:expr) => {
-        match &mut $self.inner {
-            Inner::D2($s) => $body,
-            Inner::D3($s) => $body,
-        }
-    };
-}
+type Inner = Dims<hpm_core::Simulation<2>, hpm_core::Simulation<3>>;
 
 /// An incompressible Hamiltonian particle fluid advanced by RATTLE.
 #[pyclass(module = "hpm_rs._core")]
@@ -329,36 +311,6 @@ fn vec2d<'py, const D: usize>(
     flat.into_pyarray(py).reshape([v.len(), D])
 }
 
-fn history_dict<'py>(py: Python<'py>, h: &[StepDiagnostics]) -> PyResult<Bound<'py, PyDict>> {
-    let d = PyDict::new(py);
-    macro_rules! col {
-        ($name:expr, $f:expr) => {
-            d.set_item(
-                $name,
-                h.iter().map($f).collect::<Vec<f64>>().into_pyarray(py),
-            )?;
-        };
-    }
-    col!("step", |x| x.step as f64);
-    col!("time", |x| x.time);
-    col!("e_kinetic", |x| x.e_kinetic);
-    col!("e_potential", |x| x.e_potential);
-    col!("e_total", |x| x.e_total);
-    for (k, axis) in ["x", "y", "z"].iter().enumerate() {
-        col!(format!("momentum_{axis}"), |x| x.momentum[k]);
-        col!(format!("angular_momentum_{axis}"), |x| x.angular_momentum
-            [k]);
-    }
-    col!("residual_max", |x| x.residual_max);
-    col!("residual_rms", |x| x.residual_rms);
-    col!("newton_iterations", |x| x.newton_iterations as f64);
-    col!("solver_iterations", |x| x.solver_iterations as f64);
-    col!("active_set_sweeps", |x| x.active_set_sweeps as f64);
-    col!("active_constraints", |x| x.active_constraints as f64);
-    col!("rebuilt", |x| if x.rebuilt { 1.0 } else { 0.0 });
-    Ok(d)
-}
-
 fn state_dict<'py, const D: usize>(
     py: Python<'py>,
     c: &hpm_core::Checkpoint<D>,
@@ -513,8 +465,7 @@ fn checkpoint_from<const D: usize>(state: &Bound<'_, PyAny>) -> PyResult<hpm_cor
     })
 }
 
-#[pymethods]
-impl Simulation {
+crate::engine::engine_class!(Simulation {
     #[new]
     #[pyo3(signature = (
         positions, velocities, masses, kinds, *, dt, spacing, box_lo=None, box_hi=None,
@@ -656,43 +607,24 @@ impl Simulation {
     }
 
     #[getter]
-    fn dim(&self) -> usize {
-        match self.inner {
-            Inner::D2(_) => 2,
-            Inner::D3(_) => 3,
-        }
-    }
-    #[getter]
     fn n_particles(&self) -> usize {
-        with_sim!(self, s => s.n_particles())
+        with_dim!(&self.inner, s => s.n_particles())
     }
     #[getter]
     fn n_fluid(&self) -> usize {
-        with_sim!(self, s => s.n_fluid())
-    }
-    #[getter]
-    fn time(&self) -> f64 {
-        with_sim!(self, s => s.time())
-    }
-    #[getter]
-    fn step_count(&self) -> u64 {
-        with_sim!(self, s => s.step_count())
-    }
-    #[getter]
-    fn dt(&self) -> f64 {
-        with_sim!(self, s => s.config().dt)
+        with_dim!(&self.inner, s => s.n_fluid())
     }
     #[getter]
     fn positions<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        with_sim!(self, s => vec2d(py, &s.positions()))
+        with_dim!(&self.inner, s => vec2d(py, &s.positions()))
     }
     #[getter]
     fn velocities<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        with_sim!(self, s => vec2d(py, &s.velocities()))
+        with_dim!(&self.inner, s => vec2d(py, &s.velocities()))
     }
     #[getter]
     fn masses<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        with_sim!(self, s => {
+        with_dim!(&self.inner, s => {
             let mut out = vec![0.0; s.n_particles()];
             for (k, &u) in s.order().iter().enumerate() {
                 out[u] = s.masses_internal()[k];
@@ -702,7 +634,7 @@ impl Simulation {
     }
     #[getter]
     fn kinds<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<i8>> {
-        with_sim!(self, s => {
+        with_dim!(&self.inner, s => {
             let ones = vec![0i8; s.n_fluid()];
             s.gather_user(&ones, 1i8).into_pyarray(py)
         })
@@ -710,74 +642,32 @@ impl Simulation {
     /// Pressure λ (fluid; walls 0).
     #[getter]
     fn pressure<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        with_sim!(self, s => s.gather_user(s.pressure_internal(), 0.0).into_pyarray(py))
+        with_dim!(&self.inner, s => s.gather_user(s.pressure_internal(), 0.0).into_pyarray(py))
     }
     /// Density ρ (fluid; walls NaN).
     #[getter]
     fn density<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        with_sim!(self, s => s.gather_user(s.density_internal(), f64::NAN).into_pyarray(py))
+        with_dim!(&self.inner, s => s.gather_user(s.density_internal(), f64::NAN).into_pyarray(py))
     }
     #[getter]
     fn rest_density<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        with_sim!(self, s => s.gather_user(s.rest_density_internal(), f64::NAN).into_pyarray(py))
-    }
-
-    /// Advance `n` steps with the GIL released; Ctrl-C stops between steps.
-    #[pyo3(signature = (n=1))]
-    fn step(&mut self, py: Python<'_>, n: u64) -> PyResult<()> {
-        for _ in 0..n {
-            let r = with_sim_mut!(self, s => py.detach(|| s.step_once()));
-            r.map_err(to_py)?;
-            py.check_signals()?;
-        }
-        Ok(())
-    }
-
-    /// Negate every momentum (time reversal; RATTLE then retraces its trajectory).
-    fn reverse_momenta(&mut self) {
-        with_sim_mut!(self, s => s.reverse_momenta())
-    }
-
-    /// Set every momentum to zero.
-    fn zero_momenta(&mut self) {
-        with_sim_mut!(self, s => s.zero_momenta())
-    }
-
-    /// Kinetic energy of the fluid particles.
-    fn kinetic_energy(&self) -> f64 {
-        with_sim!(self, s => s.kinetic_energy())
-    }
-
-    /// Particle relaxation by kinetic damping over `steps` steps (GIL released): the
-    /// momenta are zeroed whenever the kinetic energy has passed a maximum. Returns the
-    /// number of resets.
-    fn relax(&mut self, py: Python<'_>, steps: u64) -> PyResult<u64> {
-        let mut previous = self.kinetic_energy();
-        let mut resets = 0;
-        for _ in 0..steps {
-            let r = with_sim_mut!(self, s => py.detach(|| s.relax_step(previous)));
-            let (ke, reset) = r.map_err(to_py)?;
-            previous = ke;
-            resets += reset as u64;
-            py.check_signals()?;
-        }
-        Ok(resets)
+        with_dim!(&self.inner, s => s.gather_user(s.rest_density_internal(), f64::NAN).into_pyarray(py))
     }
 
     /// The full dynamic state as a dict of numpy arrays and scalars (for checkpoints).
     fn state<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        with_sim!(self, s => state_dict(py, &s.checkpoint()))
+        with_dim!(&self.inner, s => state_dict(py, &s.checkpoint()))
     }
 
     /// Restore a state from `state()` of a simulation of the same scene and parameters;
     /// the run then continues bit for bit. Raises ValueError if it does not fit.
     fn load_state(&mut self, py: Python<'_>, state: &Bound<'_, PyAny>) -> PyResult<()> {
         match &mut self.inner {
-            Inner::D2(s) => {
+            Dims::D2(s) => {
                 let c = checkpoint_from::<2>(state)?;
                 py.detach(|| s.restore(&c)).map_err(to_py)
             }
-            Inner::D3(s) => {
+            Dims::D3(s) => {
                 let c = checkpoint_from::<3>(state)?;
                 py.detach(|| s.restore(&c)).map_err(to_py)
             }
@@ -793,11 +683,11 @@ impl Simulation {
         let points: PyArrayLike2<'py, f64, AllowTypeChange> =
             real_numbers(points, "points", false)?.extract()?;
         match &self.inner {
-            Inner::D2(s) => {
+            Dims::D2(s) => {
                 let p = rows::<2>(&points, "points", None)?;
                 Ok(py.detach(|| s.colour(&p)).map_err(to_py)?.into_pyarray(py))
             }
-            Inner::D3(s) => {
+            Dims::D3(s) => {
                 let p = rows::<3>(&points, "points", None)?;
                 Ok(py.detach(|| s.colour(&p)).map_err(to_py)?.into_pyarray(py))
             }
@@ -808,7 +698,7 @@ impl Simulation {
     /// `(indptr, indices, data)` of a full symmetric CSR matrix; row `r` is the `r`-th
     /// fluid particle in the order of the arrays given to the constructor.
     fn newton_matrix<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
-        let (indptr, indices, data) = with_sim!(self, s => {
+        let (indptr, indices, data) = with_dim!(&self.inner, s => {
             py.detach(|| full_csr_user_order(&s.newton_matrix(), s.order(), s.n_fluid()))
         });
         (
@@ -819,42 +709,18 @@ impl Simulation {
             .into_pyobject(py)
     }
 
-    fn diagnostics<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        with_sim!(self, s => history_dict(py, s.history()))
-    }
-
+    /// The last record as a dict of scalars (empty before any).
     fn last_diagnostics<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        let d = with_sim!(self, s => history_dict(py, &s.history()[s.history().len().saturating_sub(1)..]))?;
-        let out = PyDict::new(py);
-        for (k, v) in d.iter() {
-            let arr = v.cast_into::<PyArray1<f64>>()?;
-            let x: f64 = arr
-                .readonly()
-                .as_slice()?
-                .first()
-                .copied()
-                .unwrap_or(f64::NAN);
-            out.set_item(k, x)?;
-        }
-        Ok(out)
-    }
-
-    fn clear_diagnostics(&mut self) {
-        with_sim_mut!(self, s => s.clear_history())
-    }
-
-    fn timers<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        let d = PyDict::new(py);
-        for (k, v) in with_sim!(self, s => s.timers().entries()) {
-            d.set_item(k, v)?;
-        }
-        Ok(d)
+        with_dim!(&self.inner, s => match s.history().last() {
+            Some(x) => engine::record_dict(py, x),
+            None => Ok(PyDict::new(py)),
+        })
     }
 
     fn info<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let d = PyDict::new(py);
         d.set_item("dim", self.dim())?;
-        with_sim!(self, s => {
+        with_dim!(&self.inner, s => {
             let c = s.config();
             d.set_item("spacing", c.physics.spacing)?;
             d.set_item("support", c.physics.support)?;
@@ -899,7 +765,7 @@ impl Simulation {
         });
         Ok(d)
     }
-}
+});
 
 /// The paper's standing-wave particle set.
 #[pyfunction]

@@ -189,27 +189,23 @@ impl<S: ConstrainedSystem<D>, const D: usize> Engine<S, D> {
     }
 
     fn ensure_factor(&mut self, at: At) -> Result<()> {
-        let all_active = self.state.all_active();
-        let mut cx = SolveContext {
-            options: &self.options,
-            active: &self.state.active,
-            all_active,
-            step: self.state.step,
-            timers: &mut self.timers,
-        };
+        let mut cx = SolveContext::new(
+            &self.options,
+            &self.state.active,
+            self.state.step,
+            &mut self.timers,
+        );
         self.solver.ensure(&self.system, at, &mut cx)
     }
 
     fn projection_solve(&mut self, at: At, b: &[f64], x: &mut [f64]) -> Result<u32> {
         let h = self.stage_dt;
-        let all_active = self.state.all_active();
-        let mut cx = SolveContext {
-            options: &self.options,
-            active: &self.state.active,
-            all_active,
-            step: self.state.step,
-            timers: &mut self.timers,
-        };
+        let mut cx = SolveContext::new(
+            &self.options,
+            &self.state.active,
+            self.state.step,
+            &mut self.timers,
+        );
         self.solver
             .projection_solve(&self.system, at, h, b, x, &mut cx)
     }

@@ -111,13 +111,7 @@ pub(crate) fn solve<S: ConstrainedSystem<D>, const D: usize>(
             }
             // Quasi-Newton with Anderson mixing first; exact Newton once it is slow.
             let exact = it >= options.exact_newton_after;
-            let mut cx = SolveContext {
-                options,
-                active: &state.active,
-                all_active,
-                step,
-                timers,
-            };
+            let mut cx = SolveContext::new(options, &state.active, step, timers);
             let mut used_exact = false;
             if exact && solver.has_factor() {
                 // G at the iterate, into the system's new slot (overwritten later).
@@ -188,13 +182,7 @@ pub(crate) fn solve<S: ConstrainedSystem<D>, const D: usize>(
         // The Newton matrix must carry the new active set.
         if options.linear_solver == LinearSolverKind::Cholesky {
             solver.mark_due();
-            let mut cx = SolveContext {
-                options,
-                active: &state.active,
-                all_active,
-                step,
-                timers,
-            };
+            let mut cx = SolveContext::new(options, &state.active, step, timers);
             solver.ensure(&*sys, At::Current, &mut cx)?;
         }
     }

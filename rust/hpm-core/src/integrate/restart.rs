@@ -112,26 +112,23 @@ impl<S: ConstrainedSystem<D>, const D: usize> Engine<S, D> {
             self.set_mobile(&f.pattern_positions);
             self.relist()?;
             self.system.evaluate(At::Current, &self.state.q)?;
-            let mut cx = SolveContext {
-                options: &self.options,
-                active: &self.state.active,
-                all_active: true,
-                step: self.state.step,
-                timers: &mut self.timers,
-            };
+            let mut cx = SolveContext::new(
+                &self.options,
+                &self.state.active,
+                self.state.step,
+                &mut self.timers,
+            );
             let (mut chol, mut matrix) = self.solver.analyse(&self.system, At::Current, &mut cx)?;
             self.set_mobile(&f.factor_positions);
             self.relist()?;
             self.system.evaluate(At::Current, &self.state.q)?;
             self.state.active.copy_from_slice(&f.factor_active);
-            let all_active = self.state.all_active();
-            let mut cx = SolveContext {
-                options: &self.options,
-                active: &self.state.active,
-                all_active,
-                step: self.state.step,
-                timers: &mut self.timers,
-            };
+            let mut cx = SolveContext::new(
+                &self.options,
+                &self.state.active,
+                self.state.step,
+                &mut self.timers,
+            );
             self.solver
                 .factor(&self.system, At::Current, &mut chol, &mut matrix, &mut cx)?;
             rebuilt_factor = Some((chol, matrix, f.age, f.rebuilds_since_analysis));

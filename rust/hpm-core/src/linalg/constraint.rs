@@ -172,6 +172,24 @@ pub struct SolveContext<'a> {
     pub timers: &'a mut PhaseTimers,
 }
 
+impl<'a> SolveContext<'a> {
+    /// The context of a solve with the active set `active` during the step after `step`.
+    pub fn new(
+        options: &'a SolverOptions,
+        active: &'a [bool],
+        step: u64,
+        timers: &'a mut PhaseTimers,
+    ) -> Self {
+        Self {
+            options,
+            active,
+            all_active: active.iter().all(|&a| a),
+            step,
+            timers,
+        }
+    }
+}
+
 impl<const D: usize> ConstraintSolver<D> {
     /// Whether a Cholesky factor is in use.
     pub fn has_factor(&self) -> bool {
