@@ -32,66 +32,6 @@ pub(crate) struct Workspace<const D: usize> {
     pub saved_active: Vec<bool>,
 }
 
-/// How to rebuild the Cholesky factor of a checkpoint exactly.
-#[derive(Clone, Debug, PartialEq)]
-pub struct FactorCheckpoint<const D: usize> {
-    /// Mobile positions its sparsity pattern (and symbolic analysis) came from.
-    pub pattern_positions: Vec<Vector<D>>,
-    /// Mobile positions of its numeric factorisation.
-    pub factor_positions: Vec<Vector<D>>,
-    /// Active set of its numeric factorisation.
-    pub factor_active: Vec<bool>,
-    /// Steps since it was factorised.
-    pub age: u64,
-    /// Neighbour-list rebuilds since its pattern was analysed.
-    pub rebuilds_since_analysis: u64,
-}
-
-/// The layout of [`Checkpoint`] and of the fingerprints it is checked by: 1 was the
-/// layout before the one integrator (no field), 2 the present one.
-pub const CHECKPOINT_FORMAT: u32 = 2;
-
-/// FNV-1a, 64 bit, of a text (the fingerprints of a scene's parameters).
-pub fn fnv1a(text: &str) -> u64 {
-    text.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
-        (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3)
-    })
-}
-
-/// Everything that determines the rest of a run: restoring it into a simulation built from
-/// the same scene and parameters continues bit for bit as the uninterrupted run would.
-/// Arrays cover the mobile particles (positions, momenta) and the constraints.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Checkpoint<const D: usize> {
-    /// [`CHECKPOINT_FORMAT`] of the build that wrote it.
-    pub format: u32,
-    /// A hash of the scene and parameters; restoring into another scene is refused.
-    pub fingerprint: u64,
-    pub step: u64,
-    pub time: f64,
-    pub positions: Vec<Vector<D>>,
-    pub momenta: Vec<Vector<D>>,
-    pub lambda_half: Vec<f64>,
-    pub lambda_half_prev: Vec<f64>,
-    pub pressure: Vec<f64>,
-    pub pressure_prev: Vec<f64>,
-    pub active: Vec<bool>,
-    /// The fluid's reference densities (empty for other systems).
-    pub rest_density: Vec<f64>,
-    /// Positions the current evaluation was made at (unwrapped as they were).
-    pub geometry_positions: Vec<Vector<D>>,
-    /// Positions the current neighbour lists were built from.
-    pub list_positions: Vec<Vector<D>>,
-    pub rebuilds: u64,
-    pub factorizations: u64,
-    pub single_factorizations: u64,
-    pub single_factor_fallbacks: u64,
-    pub double_factor_retries: u64,
-    pub symbolic_analyses: u64,
-    pub refactor_due: bool,
-    pub factor: Option<FactorCheckpoint<D>>,
-}
-
 /// A rayon pool of `threads` workers (0: one per core), or a named error.
 pub fn thread_pool(threads: usize) -> Result<rayon::ThreadPool> {
     let threads = if threads == 0 {

@@ -14,10 +14,12 @@
 //! Without constraints steps 2 and 4 vanish and the stage is Störmer–Verlet. Everything
 //! is computed into the workspace and committed only when the stage succeeded.
 
+mod accessors;
+mod checkpoint;
 mod engine;
 mod newton;
 mod options;
-mod restart;
 
-pub use engine::{fnv1a, thread_pool, Checkpoint, Engine, FactorCheckpoint, CHECKPOINT_FORMAT};
+pub use checkpoint::{fnv1a, Checkpoint, FactorCheckpoint, CHECKPOINT_FORMAT};
+pub use engine::{thread_pool, Engine};
 pub use options::{Integrator, SolverOptions, YOSHIDA4};

@@ -1,6 +1,7 @@
 //! The fluid system: the discrete Lagrangian of [`model`] with its Verlet-skin neighbour
 //! lists and its evaluations at the two configurations of a stage.
 
+pub mod config;
 pub mod model;
 
 pub use model::*;
@@ -32,7 +33,7 @@ pub struct FluidSystem<const D: usize> {
     rho: Vec<f64>,
     v_min: f64,
     /// The scene's parameters (set by the front, for its fingerprint and accessors).
-    pub config: crate::simulation::Config<D>,
+    pub config: config::Config<D>,
     /// Internal index → user index.
     pub order: Vec<usize>,
 }
@@ -64,7 +65,7 @@ impl<const D: usize> FluidSystem<D> {
             rebuilds: 0,
             rho: Vec::new(),
             v_min,
-            config: crate::simulation::Config::new(1.0, 1.0),
+            config: config::Config::new(1.0, 1.0),
             order: order.to_vec(),
         };
         sys.rebuild_lists(q)?;
