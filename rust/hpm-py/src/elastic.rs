@@ -1,8 +1,8 @@
 //! Python class `ElasticSimulation`: hyperelastic Hamiltonian particle solids
 //! (`hpm_core::elastic`), 2D (plane strain) and 3D.
 
-use crate::engine::{with_dim, Dims};
-use crate::{real_numbers, rows, to_py, vec2d};
+use crate::engine::{particles, per_particle, with_dim, Dims};
+use crate::{rows, to_py, vec2d};
 use hpm_core::elastic::{
     BodyInput, ElasticConfig, ElasticSimulation as Core, ElasticState, Material, MaterialKind, Wall,
 };
@@ -215,32 +215,11 @@ crate::engine::engine_class!(ElasticSimulation {
         anderson: Option<usize>,
         threads: usize,
     ) -> PyResult<Self> {
-        let positions: PyArrayLike2<'_, f64, AllowTypeChange> =
-            real_numbers(positions, "positions", false)?.extract()?;
-        let velocities: PyArrayLike2<'_, f64, AllowTypeChange> =
-            real_numbers(velocities, "velocities", false)?.extract()?;
-        let masses: PyArrayLike1<'_, f64, AllowTypeChange> =
-            real_numbers(masses, "masses", false)?.extract()?;
-        let body: Option<PyArrayLike1<'_, i64, AllowTypeChange>> = match body {
-            Some(b) => Some(real_numbers(b, "body", true)?.extract()?),
-            None => None,
-        };
-        let prescribed: Option<PyArrayLike1<'_, bool, AllowTypeChange>> = match prescribed {
-            Some(p) => Some(real_numbers(p, "prescribed", true)?.extract()?),
-            None => None,
-        };
-        let masses: Vec<f64> = masses.as_array().iter().copied().collect();
+        let (positions, velocities, masses) = particles(positions, velocities, masses)?;
         let n = masses.len();
-        let body: Vec<u32> = match body {
+        let body: Vec<u32> = match per_particle::<i64>(body, "body", n, true)? {
             None => vec![0; n],
             Some(b) => {
-                let b = b.as_array();
-                if b.len() != n {
-                    return Err(PyValueError::new_err(format!(
-                        "body has {} entries for {n} masses",
-                        b.len()
-                    )));
-                }
                 let mut out = Vec::with_capacity(n);
                 for (i, &x) in b.iter().enumerate() {
                     if !(0..=u32::MAX as i64).contains(&x) {
@@ -253,19 +232,8 @@ crate::engine::engine_class!(ElasticSimulation {
                 out
             }
         };
-        let prescribed: Vec<bool> = match prescribed {
-            None => vec![false; n],
-            Some(p) => {
-                let p = p.as_array();
-                if p.len() != n {
-                    return Err(PyValueError::new_err(format!(
-                        "prescribed has {} entries for {n} masses",
-                        p.len()
-                    )));
-                }
-                p.iter().copied().collect()
-            }
-        };
+        let prescribed: Vec<bool> =
+            per_particle(prescribed, "prescribed", n, true)?.unwrap_or_else(|| vec![false; n]);
         let kind = MaterialKind::parse(&material).map_err(to_py)?;
         let material =
             Material::new(kind, density, youngs_modulus, poisson_ratio).map_err(to_py)?;

@@ -5,11 +5,12 @@
 use hpm_core::integrate::Engine;
 use hpm_core::system::ConstrainedSystem;
 use hpm_core::{PhaseTimers, StepDiagnostics};
-use numpy::{IntoPyArray, PyArrayMethods};
+use numpy::{AllowTypeChange, IntoPyArray, PyArrayLike1, PyArrayLike2, PyArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use crate::to_py;
+use crate::{real_numbers, to_py};
+use pyo3::exceptions::PyValueError;
 
 /// A 2D or a 3D engine.
 pub(crate) enum Dims<A, B> {
@@ -36,6 +37,50 @@ macro_rules! with_dim {
     };
 }
 pub(crate) use with_dim;
+
+/// Rows of an (N, D) array of a constructor.
+pub(crate) type Rows<'py> = PyArrayLike2<'py, f64, AllowTypeChange>;
+
+/// A constructor's positions and velocities (N, D) and masses, each checked to hold real
+/// numbers.
+pub(crate) fn particles<'py>(
+    positions: &Bound<'py, PyAny>,
+    velocities: &Bound<'py, PyAny>,
+    masses: &Bound<'py, PyAny>,
+) -> PyResult<(Rows<'py>, Rows<'py>, Vec<f64>)> {
+    let positions = real_numbers(positions, "positions", false)?.extract()?;
+    let velocities = real_numbers(velocities, "velocities", false)?.extract()?;
+    let masses: PyArrayLike1<'py, f64, AllowTypeChange> =
+        real_numbers(masses, "masses", false)?.extract()?;
+    Ok((
+        positions,
+        velocities,
+        masses.as_array().iter().copied().collect(),
+    ))
+}
+
+/// An optional per-particle array (`None` when not given), `n` entries of whole numbers or
+/// booleans when `integral`.
+pub(crate) fn per_particle<
+    'py,
+    T: numpy::Element + Copy + pyo3::conversion::FromPyObjectOwned<'py> + 'py,
+>(
+    obj: Option<&Bound<'py, PyAny>>,
+    name: &str,
+    n: usize,
+    integral: bool,
+) -> PyResult<Option<Vec<T>>> {
+    let Some(obj) = obj else { return Ok(None) };
+    let a: PyArrayLike1<'py, T, AllowTypeChange> = real_numbers(obj, name, integral)?.extract()?;
+    let a = a.as_array();
+    if a.len() != n {
+        return Err(PyValueError::new_err(format!(
+            "{name} has {} entries for {n} masses",
+            a.len()
+        )));
+    }
+    Ok(Some(a.iter().copied().collect()))
+}
 
 /// The named columns of a diagnostics record (integers marked, for the scalar form).
 pub(crate) trait Record {

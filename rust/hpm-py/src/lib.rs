@@ -512,19 +512,13 @@ crate::engine::engine_class!(Simulation {
         single_precision_factor: Option<bool>,
         refactor_newton: Option<u32>,
     ) -> PyResult<Self> {
-        let positions: PyArrayLike2<'_, f64, AllowTypeChange> =
-            real_numbers(positions, "positions", false)?.extract()?;
-        let velocities: PyArrayLike2<'_, f64, AllowTypeChange> =
-            real_numbers(velocities, "velocities", false)?.extract()?;
-        let masses: PyArrayLike1<'_, f64, AllowTypeChange> =
-            real_numbers(masses, "masses", false)?.extract()?;
+        let (positions, velocities, masses) = engine::particles(positions, velocities, masses)?;
         let kinds: PyArrayLike1<'_, i64, AllowTypeChange> =
             real_numbers(kinds, "kinds", true)?.extract()?;
         let volumes: Option<PyArrayLike1<'_, f64, AllowTypeChange>> = match volumes {
             Some(v) => Some(real_numbers(v, "volumes", false)?.extract()?),
             None => None,
         };
-        let masses: Vec<f64> = masses.as_array().iter().copied().collect();
         let n = masses.len();
         let kinds_arr = kinds.as_array();
         if kinds_arr.len() != n {
