@@ -508,6 +508,7 @@ def _plate_build(
     material: str = "neo_hookean",
     v_f: float = 0.05,
     hourglass: float = 0.1,
+    integrator: str = "rattle",
     threads: int = 0,
 ) -> ElasticSimulation:
     L, H = PLATE["length"], PLATE["thickness"]
@@ -518,7 +519,7 @@ def _plate_build(
     c0 = math.sqrt(mat.bulk_modulus / mat.density)
     vy = plate_mode_velocity(x, L, c0, v_f)
     body = body.with_velocity(np.column_stack([np.zeros_like(vy), vy])).with_prescribed(x < 0)
-    return simulation(body, mat, dt=dt, hourglass=hourglass, threads=threads)
+    return simulation(body, mat, dt=dt, hourglass=hourglass, integrator=integrator, threads=threads)
 
 
 def _plate_context(sim: ElasticSimulation, **opts: Any) -> dict[str, Any]:
@@ -597,6 +598,7 @@ def _rings_build(
     speed: float | None = None,
     gap: float | None = None,
     hourglass: float = 0.1,
+    integrator: str = "rattle",
     threads: int = 0,
 ) -> ElasticSimulation:
     mat = _rings_material(material)
@@ -610,7 +612,9 @@ def _rings_build(
     xc = RINGS["outer"] + 0.5 * g
     r0 = ring((-xc, 0.0), RINGS["inner"], RINGS["outer"], dx).with_velocity((v0, 0.0))
     r1 = ring((xc, 0.0), RINGS["inner"], RINGS["outer"], dx).with_velocity((-v0, 0.0))
-    return simulation([r0, r1], mat, dt=dt, hourglass=hourglass, threads=threads)
+    return simulation(
+        [r0, r1], mat, dt=dt, hourglass=hourglass, integrator=integrator, threads=threads
+    )
 
 
 def _rings_context(sim: ElasticSimulation, **opts: Any) -> dict[str, Any]:
@@ -692,6 +696,7 @@ def _spin_build(
     dt: float | None = None,
     material: str = "neo_hookean",
     hourglass: float = 0.1,
+    integrator: str = "rattle",
     threads: int = 0,
 ) -> ElasticSimulation:
     mat = _plate_material(material)
@@ -709,7 +714,7 @@ def _spin_build(
         return v
 
     body = body.with_velocity(spin)
-    return simulation(body, mat, dt=dt, hourglass=hourglass, threads=threads)
+    return simulation(body, mat, dt=dt, hourglass=hourglass, integrator=integrator, threads=threads)
 
 
 def _spin_context(sim: ElasticSimulation, **opts: Any) -> dict[str, Any]:
@@ -771,6 +776,7 @@ SCENES: dict[str, SolidScene] = {
             "material": "neo_hookean",
             "v_f": 0.05,
             "hourglass": 0.1,
+            "integrator": "rattle",
             "samples": 600,
         },
         {
@@ -795,6 +801,7 @@ SCENES: dict[str, SolidScene] = {
             "speed": None,
             "gap": None,
             "hourglass": 0.1,
+            "integrator": "rattle",
             "samples": 400,
         },
         {
@@ -821,6 +828,7 @@ SCENES: dict[str, SolidScene] = {
             "t_end": 0.05,
             "material": "neo_hookean",
             "hourglass": 0.1,
+            "integrator": "rattle",
             "samples": 400,
         },
         {

@@ -19,6 +19,9 @@ __all__ = ["SolidSpec"]
 # Options the runner's common flags provide (or that the run loop itself consumes).
 _COMMON = {"dt", "t_end", "samples", "threads"}
 _HELP = {"hourglass": "dimensionless hourglass stiffness kappa, 0 = off"}
+#: The core's integrators (``--integrator``): RATTLE (Störmer–Verlet without constraints)
+#: and Yoshida's fourth-order composition of it.
+INTEGRATORS = ("rattle", "yoshida4")
 
 
 class SolidSpec(runner.SceneSpec):
@@ -42,6 +45,14 @@ class SolidSpec(runner.SceneSpec):
             if key == "material":
                 parser.add_argument(
                     flag, choices=solids.MATERIAL_NAMES, default=default, help=f"model ({default})"
+                )
+            elif key == "integrator":
+                parser.add_argument(
+                    flag,
+                    choices=INTEGRATORS,
+                    default=default,
+                    help="time integrator: RATTLE (Störmer–Verlet for compressible materials) "
+                    f"or its fourth-order Yoshida composition ({default})",
                 )
             elif isinstance(default, str):
                 parser.add_argument(flag, default=default, help=text)
