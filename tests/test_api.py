@@ -397,7 +397,7 @@ def test_a_single_precision_factor_keeps_the_trajectory_and_resumes_bit_for_bit(
     assert again.info()["single_factorizations"] == 0
     assert again.info()["double_factor_retries"] == 0
     # The precision of the factor is part of the parameters a state belongs to.
-    double = standing_wave_simulation(spacing=0.05, dt=2e-3)
+    double = standing_wave_simulation(spacing=0.05, dt=2e-3, single_precision_factor=False)
     with pytest.raises(ValueError, match="fingerprint"):
         double.load_state(state)
 
@@ -578,3 +578,56 @@ def test_newton_matrix_is_g_m_inverse_g_transpose_from_finite_differences() -> N
     assert np.abs(expected).max() > 0
     np.testing.assert_allclose(a, expected, rtol=0, atol=1e-7 * np.abs(expected).max())
     np.testing.assert_array_equal(a, a.T)
+
+
+def test_every_front_takes_the_cores_one_set_of_solver_defaults() -> None:
+    # One SolverOptions in the core holds the defaults; the Python helpers, the command
+    # line's scenes and the constructors (which leave options out) must agree with it.
+    import inspect
+
+    from hpm_rs import scenes, standing_wave_scene
+
+    core = _core.solver_defaults()
+    assert core["single_precision_factor"] is True and core["tolerance"] == 1e-10
+    names = {
+        "tolerance": "tolerance",
+        "integrator": "integrator",
+        "ordering": "ordering",
+        "linear_solver": "linear_solver",
+        "symbolic_reuse": "symbolic_reuse",
+        "single_precision_solves": "single_precision_solves",
+        "single_precision_factor": "single_precision_factor",
+        "refactor_newton": "refactor_newton",
+    }
+    for helper in (
+        scenes.standing_wave_simulation,
+        scenes.particle_simulation,
+        scenes.dam_break_simulation,
+    ):
+        params = inspect.signature(helper).parameters
+        for arg, key in names.items():
+            assert params[arg].default == core[key], (helper.__name__, arg)
+    cli = standing_wave_scene.FLUID_DEFAULTS
+    assert cli["tolerance"] == core["tolerance"]
+    assert cli["solver"] == core["linear_solver"]
+    assert cli["ordering"] == core["ordering"]
+    assert cli["integrator"] == core["integrator"]
+    assert cli["symbolic_reuse"] == core["symbolic_reuse"]
+    assert cli["refactor_newton"] == core["refactor_newton"]
+    precision = standing_wave_scene.solve_options(cli)
+    assert precision["single_precision_factor"] == core["single_precision_factor"]
+    assert precision["single_precision_solves"] == core["single_precision_solves"]
+    # A constructor that leaves them out runs with them.
+    info = standing_wave_simulation(spacing=0.1, dt=2e-3).info()
+    sim = _core.Simulation(
+        np.array([[0.0, 0.0], [0.05, 0.0]]),
+        np.zeros((2, 2)),
+        np.ones(2),
+        np.zeros(2, dtype=np.int64),
+        dt=1e-3,
+        spacing=0.05,
+    ).info()
+    for i in (info, sim):
+        assert i["single_precision_factor"] is True
+        assert i["tolerance"] == core["tolerance"]
+        assert i["integrator"] == core["integrator"]

@@ -162,7 +162,7 @@ def test_a_relaxed_set_is_taken_from_another_run_with_other_solver_costs_only(
     ours = tmp_path / "ours.npz"
     # Another factor precision and refactorisation: the set is taken, not relaxed again
     # (a relaxation under these options rounds differently).
-    costs = {"single_precision_factor": True, "refactor_newton": 3}
+    costs = {"single_precision_factor": False, "refactor_newton": 3}
     relaxed = standing_wave_simulation(**kw, **costs)
     taken = standing_wave_simulation(**kw, **costs, relaxed_from=theirs, relaxed_start=ours)
     assert np.array_equal(taken.positions, made.positions)

@@ -168,6 +168,10 @@ def standing_wave(
     """The paper's standing-wave particle set: keys positions, velocities, masses, kinds,
     box_lo, box_hi, periodic, spacing."""
 
+def solver_defaults() -> dict[str, object]:
+    """The core's solver options' defaults (``SolverOptions``): the one set every
+    simulation, the command line and the Python helpers take."""
+
 class ElasticSimulation:
     """Hyperelastic Hamiltonian particle bodies, 2D (plane strain) or 3D.
 

@@ -58,7 +58,7 @@ def standing_wave_simulation(
     relaxed_start: str | os.PathLike[str] | None = None,
     symbolic_reuse: int = 1,
     single_precision_solves: bool = True,
-    single_precision_factor: bool = False,
+    single_precision_factor: bool = True,
     refactor_newton: int = 0,
     skin: float = DEFAULT_SKIN,
     relax_progress: Callable[[int, int], None] | None = None,
@@ -425,7 +425,7 @@ def particle_simulation(
     threads: int = 0,
     symbolic_reuse: int = 1,
     single_precision_solves: bool = True,
-    single_precision_factor: bool = False,
+    single_precision_factor: bool = True,
     refactor_newton: int = 0,
     skin: float = DEFAULT_SKIN,
 ) -> _core.Simulation:
@@ -525,7 +525,7 @@ def dam_break_simulation(
     wall_ratio: float = 3.0,
     symbolic_reuse: int = 1,
     single_precision_solves: bool = True,
-    single_precision_factor: bool = False,
+    single_precision_factor: bool = True,
     refactor_newton: int = 0,
     skin: float = DEFAULT_SKIN,
 ) -> _core.Simulation:

@@ -817,8 +817,34 @@ fn standing_wave<'py>(
     Ok(d)
 }
 
+/// The solver options' defaults of the core (`SolverOptions`): the one set every
+/// simulation, the command line and the Python helpers take when an option is left out.
+#[pyfunction]
+fn solver_defaults(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
+    let o = hpm_core::SolverOptions::default();
+    let d = PyDict::new(py);
+    d.set_item("tolerance", o.tolerance)?;
+    d.set_item("max_newton", o.max_newton)?;
+    d.set_item("linear_solver", o.linear_solver.name())?;
+    d.set_item("ordering", o.ordering.name())?;
+    d.set_item("projection_tolerance", o.projection_tolerance)?;
+    d.set_item("newton_cg_tolerance", o.newton_cg_tolerance)?;
+    d.set_item("cg_max_iterations", o.cg_max_iterations)?;
+    d.set_item("refactor_newton", o.refactor_newton)?;
+    d.set_item("refactor_cg", o.refactor_cg)?;
+    d.set_item("refactor_max_age", o.refactor_max_age)?;
+    d.set_item("symbolic_reuse", o.symbolic_reuse)?;
+    d.set_item("single_precision_solves", o.single_precision_solves)?;
+    d.set_item("single_precision_factor", o.single_precision_factor)?;
+    d.set_item("integrator", o.integrator.name())?;
+    d.set_item("anderson", o.anderson)?;
+    d.set_item("exact_newton_after", o.exact_newton_after)?;
+    Ok(d)
+}
+
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(solver_defaults, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add_class::<Simulation>()?;
     m.add_function(wrap_pyfunction!(standing_wave, m)?)?;
