@@ -331,3 +331,31 @@ def test_the_elastic_scenes_take_the_fourth_order_integrator(tmp_path: Path) -> 
     assert errors["yoshida4"] < 0.01 * errors["rattle"]
     with pytest.raises(SystemExit):
         cli.main(["run", "spinning-plate", "--integrator", "euler", "--out", str(tmp_path / "x")])
+
+
+def test_incompressible_block_holds_its_volume_and_oscillates_back(tmp_path: Path) -> None:
+    # An incompressible neo-Hookean square released from the stretch x·1.2, y/1.2: RATTLE
+    # keeps every J_i = 1 to the Newton tolerance at every step, the energy error is
+    # bounded and second order in dt, and the block swings back through its reference
+    # width (0.095 m between the outer particles' centres).
+    dt = solids.default_dt("incompressible-block")
+    runs = {}
+    for f in (1.0, 0.5):
+        out = tmp_path / f"dt{f}"
+        runs[f] = solids.run_scene("incompressible-block", out, dt=f * dt, t_end=0.015)
+    s = runs[1.0]
+    # Measured: 9.7e-11 and 1e-10 (the tolerance is 1e-10).
+    assert s["residual_max"] <= 1e-10 and runs[0.5]["residual_max"] <= 1e-10
+    assert s["min_jacobian"] >= 1.0 - 1e-10
+    # Measured: 2.3e-3 at the CFL-0.3 step and 5.4e-4 at half of it (ratio 4.28).
+    assert s["energy_error_max_rel"] < 7e-3
+    ratio = s["energy_error_max_rel"] / runs[0.5]["energy_error_max_rel"]
+    assert 3.2 < ratio < 4.8, ratio
+    # Measured: width 0.114 m at release, 0.083 m at its narrowest, 0.1148 m at most.
+    assert s["width_initial"] == pytest.approx(1.2 * 0.095)
+    assert s["width_min"] < 0.095
+    assert s["width_max"] < 1.02 * s["width_initial"]
+    sim = solids.SCENES["incompressible-block"].build()
+    sim.step(50)
+    assert sim.diagnostics()["residual_max"].max() <= 1e-10
+    assert (out / "width.png").stat().st_size > 0

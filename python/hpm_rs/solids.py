@@ -759,6 +759,73 @@ def _spin_plots(
     return [ang, _energy_plot(out, rows), *_snapshot_plot(out, snap, "spinning plate")]
 
 
+# incompressible-block ------------------------------------------------------------------
+
+
+def _block_build(
+    dx: float = 0.005,
+    side: float = 0.1,
+    stretch: float = 1.2,
+    dt: float | None = None,
+    material: str = "incompressible_neo_hookean",
+    hourglass: float = 0.1,
+    integrator: str = "rattle",
+    threads: int = 0,
+) -> ElasticSimulation:
+    """A square of side ``side`` whose reference is the lattice, released at rest from the
+    volume-preserving stretch ``x → s x``, ``y → y / s`` about its centre (``J = 1``)."""
+    if not (math.isfinite(stretch) and 0.5 <= stretch <= 2.0):
+        raise ValueError(f"stretch must lie in [0.5, 2], got {stretch}")
+    mat = _plate_material(material)
+    h = 0.5 * side
+    body = rectangle((-h, -h), (h, h), dx)
+    sim = simulation(body, mat, dt=dt, hourglass=hourglass, integrator=integrator, threads=threads)
+    state = dict(sim.state())
+    q = np.array(state["positions"], dtype=np.float64)
+    q[:, 0] *= stretch
+    q[:, 1] /= stretch
+    state["positions"] = q
+    sim.load_state(state)
+    return sim
+
+
+def _block_context(sim: ElasticSimulation, **opts: Any) -> dict[str, Any]:
+    return {"side": float(opts.get("side", 0.1)), "stretch": float(opts.get("stretch", 1.2))}
+
+
+def _block_row(sim: ElasticSimulation, ctx: dict[str, Any]) -> dict[str, float]:
+    r = _base_row(sim)
+    x = sim.positions[:, 0]
+    r["width"] = float(x.max() - x.min())
+    return r
+
+
+def _block_summarize(
+    sim: ElasticSimulation, ctx: dict[str, Any], rows: list[dict[str, float]]
+) -> dict[str, Any]:
+    w = _series(rows, "width")
+    s = _common_summary(sim, rows)
+    s.update(
+        {
+            "stretch": ctx["stretch"],
+            "width_initial": float(w[0]),
+            "width_min": float(w.min()),
+            "width_max": float(w.max()),
+        }
+    )
+    return s
+
+
+def _block_plots(
+    out: Path, rows: list[dict[str, float]], summary: dict[str, Any], snap: dict[str, Any] | None
+) -> list[str]:
+    t = _series(rows, "time")
+    width = _plot(
+        out, "width.png", t, {"width": _series(rows, "width")}, "t (s)", "m", "block width"
+    )
+    return [width, _energy_plot(out, rows), *_snapshot_plot(out, snap, "incompressible block")]
+
+
 SCENES: dict[str, SolidScene] = {
     "oscillating-plate": SolidScene(
         "oscillating-plate",
@@ -835,6 +902,32 @@ SCENES: dict[str, SolidScene] = {
             "side": "edge length of the square (3D: cube), m (0.1)",
             "omega": "angular velocity about z, rad/s (50)",
             "dim": "2 (plane strain square) or 3 (cube) (2)",
+        },
+    ),
+    "incompressible-block": SolidScene(
+        "incompressible-block",
+        "an incompressible neo-Hookean square released from a volume-preserving stretch "
+        "(J = 1 held by RATTLE every step)",
+        _block_build,
+        _block_context,
+        _block_row,
+        _block_summarize,
+        _block_plots,
+        [*BASE_COLUMNS, "width"],
+        {
+            "dx": 0.005,
+            "side": 0.1,
+            "stretch": 1.2,
+            "dt": None,
+            "t_end": 0.03,
+            "material": "incompressible_neo_hookean",
+            "hourglass": 0.1,
+            "integrator": "rattle",
+            "samples": 300,
+        },
+        {
+            "side": "edge length of the square, m (0.1)",
+            "stretch": "initial stretch s along x (y by 1/s), released at rest (1.2)",
         },
     ),
 }
