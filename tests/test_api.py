@@ -51,14 +51,32 @@ def test_step_conserves_momentum_and_reports_diagnostics() -> None:
 
 
 def test_arrays_come_back_in_the_users_order() -> None:
+    # Fluid and wall particles interleaved in the user's arrays: the core keeps the fluid
+    # first internally, so every array must be mapped back to the user's rows. The walls
+    # lie beyond the kernel's support below the drop, so the drop's rotation stays tangent
+    # to its constraints and its velocities come back unchanged.
     d = _drop()
-    perm = np.random.default_rng(1).permutation(len(d["masses"]))
-    kinds = d["kinds"].copy()
-    sim = _core.Simulation(
-        d["positions"][perm], d["velocities"][perm], d["masses"][perm], kinds, dt=1e-3, spacing=0.1
-    )
-    np.testing.assert_allclose(sim.positions, d["positions"][perm])
-    np.testing.assert_allclose(sim.velocities, d["velocities"][perm], atol=1e-12)
+    low = d["positions"][:, 1].min()
+    xw = np.linspace(-0.5, 0.5, 11)
+    walls = np.column_stack([xw, np.full_like(xw, low - 0.5)])
+    pos = np.vstack([d["positions"], walls])
+    vel = np.vstack([d["velocities"], np.zeros_like(walls)])
+    mass = np.concatenate([d["masses"], np.full(len(xw), 7.0)])
+    kinds = np.concatenate([d["kinds"], np.ones(len(xw), dtype=np.int64)])
+    perm = np.random.default_rng(1).permutation(len(mass))
+    sim = _core.Simulation(pos[perm], vel[perm], mass[perm], kinds[perm], dt=1e-3, spacing=0.1)
+    fluid_first = np.argsort(kinds[perm], kind="stable")
+    assert not np.array_equal(fluid_first, np.arange(len(perm)))  # the order is not the identity
+    np.testing.assert_array_equal(sim.kinds, kinds[perm])
+    np.testing.assert_array_equal(sim.masses, mass[perm])
+    np.testing.assert_allclose(sim.positions, pos[perm])
+    np.testing.assert_allclose(sim.velocities, vel[perm], atol=1e-12)
+    is_wall = kinds[perm] == 1
+    assert np.all(sim.pressure[is_wall] == 0.0) and np.all(np.isnan(sim.density[is_wall]))
+    sim.step(5)
+    # Walls stay where the user put them; the fluid moved.
+    np.testing.assert_array_equal(sim.positions[is_wall], pos[perm][is_wall])
+    assert np.abs(sim.positions[~is_wall] - pos[perm][~is_wall]).max() > 1e-4
 
 
 def test_non_contiguous_and_integer_inputs_are_accepted() -> None:

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import os
+from collections import Counter
 from typing import Any
 
 import numpy as np
@@ -67,7 +68,37 @@ def arrays(draw: Any, n: int, dim: int, sane: bool) -> Any:
 
 
 @st.composite
+def valid_scenes(draw: Any) -> dict[str, Any]:
+    """A small scene the constructor must accept: a jittered lattice of fluid particles
+    (some of them walls), sane velocities, masses and step, and at most one option."""
+    d = draw(st.sampled_from([2, 3]))
+    side = draw(st.integers(1, 3))
+    g = np.stack(np.meshgrid(*[np.arange(side) * 0.1] * d), -1).reshape(-1, d)
+    g = g + draw(hnp.arrays(np.float64, g.shape, elements=st.floats(-0.02, 0.02)))
+    n = len(g)
+    kinds = np.zeros(n, dtype=np.int64)
+    if n > 1 and draw(st.booleans()):
+        kinds[-1] = 1
+    kw: dict[str, Any] = {"dt": 1e-3, "spacing": 0.1}
+    extra = {
+        "integrator": st.sampled_from(["rattle", "yoshida4"]),
+        "linear_solver": st.sampled_from(["cholesky", "cg"]),
+        "free_surface": st.sampled_from(["reference", "reference-unilateral"]),
+        "threads": st.integers(1, 2),
+        "gravity": st.just([0.0] * (d - 1) + [-9.81]),
+    }
+    key = draw(st.sampled_from([None, *extra]))
+    if key is not None:
+        kw[key] = draw(extra[key])
+    velocities = draw(hnp.arrays(np.float64, (n, d), elements=st.floats(-0.1, 0.1)))
+    masses = draw(hnp.arrays(np.float64, (n,), elements=st.floats(1.0, 20.0)))
+    return {"args": (g, velocities, masses, kinds), "kw": kw}
+
+
+@st.composite
 def scenes(draw: Any) -> dict[str, Any]:
+    if draw(st.integers(0, 3)) == 0:
+        return draw(valid_scenes())
     dim = draw(st.sampled_from([2, 3, 1, 4]))
     d = min(max(dim, 1), 4)
     n = draw(st.integers(0, 12))
@@ -130,23 +161,40 @@ def _exercise(sim: _core.Simulation) -> None:
     sim.info()
 
 
-@FUZZ
-@given(scene=scenes())
-def test_construction_and_stepping_never_crash(scene: dict[str, Any]) -> None:
+def _construct_and_step(scene: dict[str, Any]) -> str:
     try:
         sim = _core.Simulation(*scene["args"], **scene["kw"])
     except CLEAR as exc:
         event(f"refused: {type(exc).__name__}")
         assert str(exc), "an exception without a message"
-        return
+        return "refused"
     try:
         _exercise(sim)
         event("built and stepped")
+        outcome = "stepped"
     except CLEAR as exc:
         event(f"built, step failed: {type(exc).__name__}")
         assert str(exc)
+        outcome = "built"
     # whatever happened, the simulation reports a finite state or a clear failure
     assert np.isfinite(sim.positions).all()
+    return outcome
+
+
+def test_construction_and_stepping_never_crash() -> None:
+    outcomes: Counter[str] = Counter()
+
+    @FUZZ
+    @given(scene=scenes())
+    def run(scene: dict[str, Any]) -> None:
+        outcomes[_construct_and_step(scene)] += 1
+
+    run()
+    # A generator whose every example is refused would test only the refusals: enough of
+    # them must be built and stepped (measured with the CI's 150 derandomised examples: 18
+    # built and stepped, 132 refused).
+    total = sum(outcomes.values())
+    assert outcomes["stepped"] >= 0.05 * total, dict(outcomes)
 
 
 @st.composite
@@ -180,11 +228,7 @@ def lattices(draw: Any) -> dict[str, Any]:
     }
 
 
-@FUZZ
-@given(case=lattices())
-def test_degenerate_lattices_fail_cleanly_and_keep_the_last_good_state(
-    case: dict[str, Any],
-) -> None:
+def _degenerate_lattice(case: dict[str, Any]) -> str:
     try:
         sim = _core.Simulation(
             case["positions"],
@@ -201,7 +245,7 @@ def test_degenerate_lattices_fail_cleanly_and_keep_the_last_good_state(
     except CLEAR as exc:
         event(f"refused: {type(exc).__name__}")
         assert str(exc)
-        return
+        return "refused"
     for _ in range(3):
         before = (sim.step_count, sim.positions.copy(), sim.velocities.copy())
         try:
@@ -214,6 +258,21 @@ def test_degenerate_lattices_fail_cleanly_and_keep_the_last_good_state(
             assert np.array_equal(sim.velocities, before[2])
             break
         assert np.isfinite(sim.positions).all() and np.isfinite(sim.velocities).all()
+    return "stepped"
+
+
+def test_degenerate_lattices_fail_cleanly_and_keep_the_last_good_state() -> None:
+    outcomes: Counter[str] = Counter()
+
+    @FUZZ
+    @given(case=lattices())
+    def run(case: dict[str, Any]) -> None:
+        outcomes[_degenerate_lattice(case)] += 1
+
+    run()
+    # Most of these lattices are valid enough to build, so the rollback is exercised
+    # (measured with the CI's 150 examples: 77 built and stepped, 73 refused).
+    assert outcomes["stepped"] >= 0.25 * sum(outcomes.values()), dict(outcomes)
 
 
 @pytest.fixture(scope="module")

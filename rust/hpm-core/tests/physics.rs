@@ -697,32 +697,33 @@ fn newton_failure_names_the_step_and_keeps_the_last_good_state() {
     cfg.solver.max_newton = 1;
     cfg.solver.tolerance = 1e-14;
     let mut sim = Simulation::new(input, domain, cfg).unwrap();
-    let before = sim.positions();
-    let err = sim.advance(5).unwrap_err();
-    match err {
+    // Step until the capped Newton iteration fails, keeping the state before each step.
+    let mut failure = None;
+    for _ in 0..5 {
+        let before = sim.state().clone();
+        if let Err(e) = sim.step_once() {
+            failure = Some((e, before));
+            break;
+        }
+    }
+    let (err, before) = failure.expect("one Newton iteration to 1e-14 must fail within five steps");
+    // The simulation is left exactly at the last good state, whatever step failed.
+    assert_eq!(sim.state(), &before);
+    match &err {
         HpmError::NewtonNotConverged {
             step, iterations, ..
         } => {
-            assert_eq!(step, sim.step_count());
-            assert!(iterations >= 1);
+            assert_eq!(*step, before.step);
+            assert!(*iterations >= 1);
         }
         other => panic!("unexpected error {other:?}"),
     }
-    if sim.step_count() == 0 {
-        assert_eq!(before, sim.positions());
-    }
-    assert!(err_message_mentions_step(&sim));
-}
-
-fn err_message_mentions_step(sim: &Simulation<2>) -> bool {
-    let e = HpmError::NewtonNotConverged {
-        step: sim.step_count(),
-        residual: 1.0,
-        iterations: 3,
-        tolerance: 1e-10,
-    };
-    e.to_string()
-        .contains(&format!("step {}", sim.step_count()))
+    // The message names the step the simulation was left at.
+    let message = err.to_string();
+    assert!(
+        message.contains(&format!("left at step {}", before.step)),
+        "{message}"
+    );
 }
 
 #[test]
