@@ -7,6 +7,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
 pytest.importorskip("hpm_rs._core")
@@ -47,8 +48,20 @@ def test_run_standing_wave(tmp_path: Path) -> None:
     assert len(rows) == 11  # t = 0, 0.005, ..., 0.05
     assert float(rows[0]["t"]) == 0.0
     assert float(rows[-1]["t"]) == pytest.approx(0.05)
-    etas = [float(r["eta_centre"]) for r in rows]
-    assert all(abs(e) < 0.2 for e in etas)
+    # The centre elevation against the nonlinear solution: the estimator reads the square
+    # lattice's surface half a spacing low (its top particles' centres lie below η0), and
+    # from there the centre rises as the trough starts to fill (a wrong sign of gravity or
+    # of the pressure force would make it fall).
+    from hpm_rs import theory
+
+    t = np.array([float(r["t"]) for r in rows])
+    eta = np.array([float(r["eta_centre"]) for r in rows])
+    ref = theory.nonlinear_eta(t)
+    assert abs(eta[0] - ref[0]) <= 0.5 * 0.04 + 1e-12  # measured 0.02 (dx/2)
+    rise, ref_rise = eta[-1] - eta[0], ref[-1] - ref[0]
+    # Measured: 2.34e-3 m against the nonlinear 3.75e-3 m (the lattice starts late).
+    assert 0.3 * ref_rise < rise < 1.5 * ref_rise
+    assert np.abs((eta - eta[0]) - (ref - ref[0])).max() < 3e-3  # measured 1.4e-3
 
     summary = json.loads((out / "summary.json").read_text())
     assert summary["error"] is None

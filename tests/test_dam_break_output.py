@@ -49,9 +49,10 @@ def test_front_moves_forward_and_leads_the_experiment(run_dir: Path) -> None:
         entry = cmp[series]
         assert entry["points"] >= 3
         # Inviscid and with no gate to lift, the computed front runs ahead of the
-        # measured one (as in Koshizuka & Oka's MPS); by less than half a column width.
-        assert entry["mean_dZ"] > 0.0
-        assert entry["rms_dZ"] < 0.5
+        # measured one (as in Koshizuka & Oka's MPS). Measured at dx = a/10 to T = 2.48:
+        # mean 0.229 and 0.232 column widths ahead, RMS 0.236 and 0.242.
+        assert 0.1 < entry["mean_dZ"] < 0.35
+        assert entry["rms_dZ"] < 0.35
 
 
 def test_no_particle_crosses_a_wall_and_pressure_is_unilateral(run_dir: Path) -> None:

@@ -37,6 +37,31 @@ def test_second_order_coefficients() -> None:
     assert abs(c.big_omega - 2 * c.omega) > 0.1
 
 
+def test_second_order_theory_meets_the_nonlinear_solutions_to_third_order() -> None:
+    # An independent check of P, Q, R and Ω: against two fully nonlinear potential-flow
+    # solutions (A = 0.025 m from tests/data, A = 0.1 m from the package), over the first
+    # second, the second-order error shrinks like A³ and the linear one like A².
+    from pathlib import Path
+
+    small = np.loadtxt(
+        Path(__file__).parent / "data" / "standing_wave_fnpf_h1_L2_A0.025.csv",
+        delimiter=",",
+        skiprows=2,
+    )
+    t_big, eta_big, _ = theory.load_reference_table()
+    errors = {}
+    for amp, t, eta in ((0.025, small[:, 0], small[:, 1]), (0.1, t_big, eta_big)):
+        m = t <= 1.0
+        second = np.abs(theory.second_order_eta(0.0, t[m], amp, H, LAM) - eta[m]).max()
+        linear = np.abs(theory.linear_eta(0.0, t[m], amp, H, LAM) - eta[m]).max()
+        errors[amp] = (second, linear)
+    # Measured: 1.63e-4 m against 1.62e-3 m at A = 0.025.
+    assert errors[0.025][0] < 0.15 * errors[0.025][1]
+    # Measured ratios between A = 0.1 and 0.025: 66.9 (A³: 64) and 16.5 (A²: 16).
+    assert 45.0 < errors[0.1][0] / errors[0.025][0] < 90.0
+    assert 12.0 < errors[0.1][1] / errors[0.025][1] < 21.0
+
+
 def test_second_order_starts_at_minus_amplitude() -> None:
     # eta0(0) = A cos(k λ/2) + A² (P + Q + R) cos(k λ) = -A exactly, since R = -(P + Q)
     assert theory.second_order_eta(0.0, 0.0, A, H, LAM) == pytest.approx(-A, abs=1e-15)
