@@ -1,38 +1,20 @@
 //! A sum of systems under the one integrator: a spinning fluid drop and a spinning
 //! incompressible rubber square in one engine (one state, one Newton matrix).
 
+mod common;
+
+use common::spinning_drop;
 use hpm_core::elastic::{BodyInput, ElasticConfig, ElasticSimulation, Material, MaterialKind};
 use hpm_core::integrate::Engine;
 use hpm_core::system::elastic::ElasticSystem;
 use hpm_core::system::fluid::FluidSystem;
 use hpm_core::system::sum::Sum;
 use hpm_core::system::ConstrainedSystem;
-use hpm_core::{Config, Domain, Integrator, Kind, ParticleInput, Simulation, Vector};
+use hpm_core::{Config, Domain, Integrator, Simulation, Vector};
 
 type Coupled = Engine<Sum<FluidSystem<2>, ElasticSystem<2>, 2>, 2>;
 
 const DT: f64 = 2e-5;
-
-fn drop_input(dx: f64) -> ParticleInput<2> {
-    let (mut positions, mut velocities) = (Vec::new(), Vec::new());
-    for i in -5i32..=5 {
-        for j in -5i32..=5 {
-            let q = Vector::<2>::new(i as f64 * dx, j as f64 * dx);
-            if q.norm() <= 5.0 * dx {
-                positions.push(q);
-                velocities.push(Vector::<2>::new(0.3 - 2.0 * q[1], 0.1 + 2.0 * q[0]));
-            }
-        }
-    }
-    let n = positions.len();
-    ParticleInput {
-        positions,
-        velocities,
-        masses: vec![1000.0 * dx * dx; n],
-        kinds: vec![Kind::Fluid; n],
-        volumes: None,
-    }
-}
 
 fn square_input(dx: f64) -> BodyInput<2> {
     let mut positions = Vec::new();
@@ -58,7 +40,7 @@ fn coupled(threads: usize, integrator: Integrator) -> Coupled {
     let mut cfg = Config::<2>::new(0.01, DT);
     cfg.threads = threads;
     cfg.solver.integrator = integrator;
-    let fluid = Simulation::new(drop_input(0.01), Domain::open(), cfg).unwrap();
+    let fluid = Simulation::new(spinning_drop(5, 0.01), Domain::open(), cfg).unwrap();
     let mut ecfg = ElasticConfig::<2>::new(0.01, DT);
     ecfg.threads = threads;
     let material =

@@ -390,11 +390,7 @@ crate::engine::engine_class!(ElasticSimulation {
             d.set_item("contact_distance", c.contact_distance)?;
             d.set_item("contact_stiffness", c.contact_stiffness.unwrap_or(m.youngs_modulus))?;
             d.set_item("n_walls", c.walls.len())?;
-            d.set_item("tolerance", c.solver.tolerance)?;
-            d.set_item("max_newton", c.solver.max_newton)?;
-            d.set_item("exact_newton_after", c.solver.exact_newton_after)?;
-            d.set_item("integrator", c.solver.integrator.name())?;
-            d.set_item("anderson", c.solver.anderson)?;
+            crate::engine::set_solver_options(&d, &c.solver)?;
             d.set_item("threads", c.threads)?;
             d.set_item("n_particles", s.n_particles())?;
             d.set_item("reference_pairs", s.reference_pairs())?;

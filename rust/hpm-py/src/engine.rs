@@ -4,7 +4,7 @@
 
 use hpm_core::integrate::Engine;
 use hpm_core::system::ConstrainedSystem;
-use hpm_core::{PhaseTimers, StepDiagnostics};
+use hpm_core::{PhaseTimers, SolverOptions, StepDiagnostics};
 use numpy::{AllowTypeChange, IntoPyArray, PyArrayLike1, PyArrayLike2, PyArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -195,6 +195,27 @@ pub(crate) fn timers_dict<'py>(py: Python<'py>, t: &PhaseTimers) -> PyResult<Bou
         d.set_item(k, v)?;
     }
     Ok(d)
+}
+
+/// Every solver option into `d` (the names of the Python constructors' arguments).
+pub(crate) fn set_solver_options(d: &Bound<'_, PyDict>, o: &SolverOptions) -> PyResult<()> {
+    d.set_item("tolerance", o.tolerance)?;
+    d.set_item("max_newton", o.max_newton)?;
+    d.set_item("linear_solver", o.linear_solver.name())?;
+    d.set_item("ordering", o.ordering.name())?;
+    d.set_item("projection_tolerance", o.projection_tolerance)?;
+    d.set_item("newton_cg_tolerance", o.newton_cg_tolerance)?;
+    d.set_item("cg_max_iterations", o.cg_max_iterations)?;
+    d.set_item("refactor_newton", o.refactor_newton)?;
+    d.set_item("refactor_cg", o.refactor_cg)?;
+    d.set_item("refactor_max_age", o.refactor_max_age)?;
+    d.set_item("symbolic_reuse", o.symbolic_reuse)?;
+    d.set_item("single_precision_solves", o.single_precision_solves)?;
+    d.set_item("single_precision_factor", o.single_precision_factor)?;
+    d.set_item("integrator", o.integrator.name())?;
+    d.set_item("anderson", o.anderson)?;
+    d.set_item("exact_newton_after", o.exact_newton_after)?;
+    Ok(())
 }
 
 /// `n` steps with the GIL released; Ctrl-C stops between steps.

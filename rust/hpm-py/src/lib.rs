@@ -716,24 +716,17 @@ crate::engine::engine_class!(Simulation {
         d.set_item("dim", self.dim())?;
         with_dim!(&self.inner, s => {
             let c = s.config();
+            engine::set_solver_options(&d, &c.solver)?;
             d.set_item("spacing", c.physics.spacing)?;
             d.set_item("support", c.physics.support)?;
             d.set_item("support_radius", s.kernel().radius())?;
             d.set_item("kernel", c.physics.kernel.name())?;
             d.set_item("dt", c.dt)?;
-            d.set_item("tolerance", c.solver.tolerance)?;
             d.set_item("free_surface", c.physics.free_surface.name())?;
-            d.set_item("linear_solver", c.solver.linear_solver.name())?;
-            d.set_item("ordering", c.solver.ordering.name())?;
-            d.set_item("integrator", c.solver.integrator.name())?;
             d.set_item("core_radius", c.physics.core_radius)?;
             d.set_item("core_pressure", c.physics.core_pressure)?;
             d.set_item("core_shape", if c.physics.core_smooth { "smooth" } else { "cusp" })?;
             d.set_item("skin", c.skin)?;
-            d.set_item("symbolic_reuse", c.solver.symbolic_reuse)?;
-            d.set_item("single_precision_solves", c.solver.single_precision_solves)?;
-            d.set_item("single_precision_factor", c.solver.single_precision_factor)?;
-            d.set_item("refactor_newton", c.solver.refactor_newton)?;
             d.set_item("threads", c.threads)?;
             d.set_item("gravity", c.physics.gravity.as_slice().to_vec())?;
             d.set_item("n_particles", s.n_particles())?;
@@ -821,24 +814,8 @@ fn standing_wave<'py>(
 /// simulation, the command line and the Python helpers take when an option is left out.
 #[pyfunction]
 fn solver_defaults(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
-    let o = hpm_core::SolverOptions::default();
     let d = PyDict::new(py);
-    d.set_item("tolerance", o.tolerance)?;
-    d.set_item("max_newton", o.max_newton)?;
-    d.set_item("linear_solver", o.linear_solver.name())?;
-    d.set_item("ordering", o.ordering.name())?;
-    d.set_item("projection_tolerance", o.projection_tolerance)?;
-    d.set_item("newton_cg_tolerance", o.newton_cg_tolerance)?;
-    d.set_item("cg_max_iterations", o.cg_max_iterations)?;
-    d.set_item("refactor_newton", o.refactor_newton)?;
-    d.set_item("refactor_cg", o.refactor_cg)?;
-    d.set_item("refactor_max_age", o.refactor_max_age)?;
-    d.set_item("symbolic_reuse", o.symbolic_reuse)?;
-    d.set_item("single_precision_solves", o.single_precision_solves)?;
-    d.set_item("single_precision_factor", o.single_precision_factor)?;
-    d.set_item("integrator", o.integrator.name())?;
-    d.set_item("anderson", o.anderson)?;
-    d.set_item("exact_newton_after", o.exact_newton_after)?;
+    engine::set_solver_options(&d, &hpm_core::SolverOptions::default())?;
     Ok(d)
 }
 
