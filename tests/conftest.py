@@ -1,20 +1,22 @@
-"""Test set-up: make the pure-Python modules importable before the extension is built.
+"""Test set-up: the suite needs the compiled extension ``hpm_rs._core``.
 
-``import hpm_rs`` needs the compiled ``hpm_rs._core``. When it is missing (a fresh checkout,
-nothing built), the package is registered from ``python/hpm_rs`` *without* running its
-``__init__``, so that ``hpm_rs.theory`` and ``hpm_rs.surface`` can still be tested;
-``hpm_rs._core`` stays unimportable and the tests that need it skip themselves with
-``pytest.importorskip``. With the extension installed this file changes nothing.
+Without it (a fresh checkout, nothing built) the session stops at once with one message
+saying how to build it, instead of skipping every test that needs it. ``HPM_PURE_PYTHON=1``
+runs the pure-Python modules' tests alone (``hpm_rs.theory``, ``hpm_rs.surface``): the
+package is then registered from ``python/hpm_rs`` without running its ``__init__``.
 """
 
 from __future__ import annotations
 
 import importlib.util
+import os
 import sys
-import warnings
 from pathlib import Path
 
+import pytest
+
 _PACKAGE_DIR = Path(__file__).resolve().parent.parent / "python" / "hpm_rs"
+_MISSING: str | None = None
 
 
 def _register_bare_package() -> None:
@@ -27,14 +29,21 @@ def _register_bare_package() -> None:
         return
     module = importlib.util.module_from_spec(spec)  # not executed: no _core import
     sys.modules["hpm_rs"] = module
-    warnings.warn(
-        f"hpm_rs._core is not built: testing the pure-Python modules from {_PACKAGE_DIR} only",
-        stacklevel=1,
-    )
 
 
 try:
     import hpm_rs  # noqa: F401
-except ImportError:
-    if _PACKAGE_DIR.is_dir():
+except ImportError as exc:
+    _MISSING = str(exc)
+    if os.environ.get("HPM_PURE_PYTHON") == "1" and _PACKAGE_DIR.is_dir():
         _register_bare_package()
+
+
+def pytest_sessionstart(session: pytest.Session) -> None:
+    if _MISSING is not None and os.environ.get("HPM_PURE_PYTHON") != "1":
+        pytest.exit(
+            f"hpm_rs is not importable ({_MISSING}): build the extension first with "
+            "`maturin develop --release` (or `pip install .`); HPM_PURE_PYTHON=1 runs only "
+            "the pure-Python tests",
+            returncode=1,
+        )

@@ -9,9 +9,6 @@ from typing import Any
 
 import numpy as np
 import pytest
-
-pytest.importorskip("hpm_rs._core")
-
 from hpm_rs import cli
 
 REQUIRED_COLUMNS = {

@@ -8,14 +8,11 @@ import shutil
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
+import h5py
+import hpm_rs
+import meshio
 import numpy as np
 import pytest
-
-pytest.importorskip("hpm_rs._core")
-meshio = pytest.importorskip("meshio")
-pytest.importorskip("h5py")
-
-import hpm_rs
 from hpm_rs import cli
 
 A, DX = 0.2, 0.02  # ten particles across the column
@@ -188,7 +185,6 @@ def test_a_failed_run_is_not_marked_complete(
 
 
 def test_load_rejects_what_is_not_a_run(tmp_path: Path) -> None:
-    import h5py
 
     with pytest.raises(ValueError, match="no such file"):
         hpm_rs.load(tmp_path / "nothing")

@@ -9,10 +9,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-pytest.importorskip("hpm_rs._core")
-h5py = pytest.importorskip("h5py")
-
 from hpm_rs import cli, load, runner
 from hpm_rs.scenefile import key_lines
 

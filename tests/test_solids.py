@@ -10,9 +10,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-pytest.importorskip("hpm_rs._core")
-
 from hpm_rs import ElasticSimulation, NonFiniteError, solids
 
 MAT = solids.Material("neo_hookean", 1000.0, 2.0e6, 0.3975)

@@ -10,7 +10,6 @@ from pathlib import Path
 
 import pytest
 
-pytest.importorskip("hpm_rs._core")
 pytest.importorskip("distributed")
 
 from hpm_rs import cli, sweep

@@ -191,7 +191,9 @@ def _client(scheduler: str | None, workers: int, connect_timeout: float) -> Any:
     try:
         from distributed import Client, LocalCluster
     except ImportError as exc:
-        raise SweepError(f"hpm-rs sweep needs dask[distributed]: {exc}") from None
+        raise SweepError(
+            f"hpm-rs sweep needs Dask, an optional extra: pip install 'hpm_rs[dask]' ({exc})"
+        ) from None
     if scheduler is None:
         n = workers if workers > 0 else max(1, os.cpu_count() or 1)
         cluster = LocalCluster(
