@@ -1,0 +1,44 @@
+"""CI-sized validation of the standing wave against linear theory: its period."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hpm_rs import cli, theory
+
+
+def _trough_time(out: Path) -> float:
+    """Time of the centre's first trough after the start (a parabola through ±8 samples)."""
+    with (out / "timeseries.csv").open(newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    t = np.array([float(r["t"]) for r in rows])
+    eta = np.array([float(r["eta_centre"]) for r in rows])
+    late = (t > 0.8) & (t < 1.4)
+    i = int(np.argmin(np.where(late, eta, np.inf)))
+    window = slice(i - 8, i + 9)
+    c = np.polyfit(t[window], eta[window], 2)
+    return float(-c[1] / (2.0 * c[0]))
+
+
+@pytest.mark.parametrize(
+    ("dx", "bound"),
+    [
+        (0.05, 0.05),  # measured: 2.4 % short
+        (0.04, 0.02),  # measured: 0.4 % long
+    ],
+)
+def test_the_standing_wave_period_meets_linear_theory(
+    dx: float, bound: float, tmp_path: Path
+) -> None:
+    # A wave of half the paper's amplitude (kA = 0.16), from the paper's set-up at coarse
+    # spacings: the centre starts in a trough, and the next trough comes one period later,
+    # T = 2π/ω with ω² = g k tanh kh (1.134 s for h = 1 m, λ = 2 m).
+    out = tmp_path / "wave"
+    args = ["--dx", str(dx), "--dt", "2e-3", "--amplitude", "0.05", "--t-end", "1.4"]
+    args += ["--output-every-s", "0.01", "--threads", "2", "--quiet", "--out", str(out)]
+    assert cli.main(["run", "standing-wave", *args]) == 0
+    period = theory.period(1.0, 2.0)
+    assert abs(_trough_time(out) / period - 1.0) < bound
