@@ -371,6 +371,18 @@ impl<const D: usize> Engine<FluidSystem<D>, D> {
     pub fn pressure_internal(&self) -> &[f64] {
         &self.state.pressure
     }
+    /// The kernel-smoothed pressure `p̃_i` of the fluid particles, internal order: the
+    /// Shepard-normalised average of [`Self::pressure_internal`] over the fluid neighbours
+    /// within the support at the current positions, for viewing: the dynamics uses the raw
+    /// multipliers, whose force-free checkerboard component it damps (see
+    /// [`crate::fluid::pressure`]). Independent of the thread count.
+    pub fn pressure_smoothed_internal(&self) -> Result<Vec<f64>> {
+        let mut out = vec![0.0; self.system.model.n_mobile];
+        let (sys, q, lambda) = (&self.system, &self.state.q, &self.state.pressure);
+        self.pool
+            .install(|| sys.smoothed_pressure(q, lambda, &mut out))?;
+        Ok(out)
+    }
     /// Density `ρ_i` of the fluid particles, internal order.
     pub fn density_internal(&self) -> &[f64] {
         &self.system.geometry().rho

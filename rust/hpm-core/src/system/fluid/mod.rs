@@ -3,6 +3,7 @@
 
 pub mod config;
 pub mod model;
+pub mod pressure;
 
 pub use model::*;
 
