@@ -108,7 +108,13 @@ class Simulation:
     @property
     def kinds(self) -> NDArray[np.int8]: ...
     @property
-    def pressure(self) -> NDArray[np.float64]: ...
+    def pressure(self) -> NDArray[np.float64]:
+        """The raw multipliers λ (Pa; fluid, walls 0): exact, what the dynamics uses, speckled
+        by their force-free (checkerboard) component."""
+    @property
+    def pressure_smoothed(self) -> NDArray[np.float64]:
+        """Kernel-smoothed pressure for viewing (Pa; fluid, walls 0): the Shepard-normalised
+        kernel average of ``pressure`` over the fluid neighbours within the support."""
     @property
     def density(self) -> NDArray[np.float64]: ...
     @property

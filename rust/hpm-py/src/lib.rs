@@ -3,18 +3,17 @@
 //! Thin: arrays are checked and converted here, every numeric step runs in Rust with the
 //! GIL released, and core errors become Python exceptions.
 
+mod build;
 mod checkpoint;
 mod elastic;
 mod engine;
 
+use build::{build, ConfigArgs};
 use checkpoint::{checkpoint_from, state_dict};
 use engine::{with_dim, Dims};
 
 use hpm_core::scenes::StandingWave;
-use hpm_core::{
-    Config, Domain, FactorOrdering, FreeSurface, HpmError, Integrator, KernelKind, Kind,
-    LinearSolverKind, ParticleInput, Vector,
-};
+use hpm_core::{HpmError, Kind, Vector};
 use numpy::{
     AllowTypeChange, IntoPyArray, PyArray1, PyArray2, PyArrayLike1, PyArrayLike2, PyArrayMethods,
     PyUntypedArrayMethods,
@@ -173,136 +172,6 @@ fn real_numbers<'py>(
         }
     }
     Ok(arr)
-}
-
-fn vector<const D: usize>(
-    v: &Option<Vec<f64>>,
-    name: &str,
-    default: Vector<D>,
-) -> PyResult<Vector<D>> {
-    match v {
-        None => Ok(default),
-        Some(v) if v.len() == D => Ok(Vector::<D>::from_column_slice(v)),
-        Some(v) => Err(PyValueError::new_err(format!(
-            "{name} must have {D} components, got {}",
-            v.len()
-        ))),
-    }
-}
-
-#[allow(clippy::too_many_arguments)]
-fn build<const D: usize>(
-    positions: &PyArrayLike2<'_, f64, AllowTypeChange>,
-    velocities: &PyArrayLike2<'_, f64, AllowTypeChange>,
-    masses: Vec<f64>,
-    kinds: Vec<Kind>,
-    volumes: Option<Vec<f64>>,
-    box_lo: Option<Vec<f64>>,
-    box_hi: Option<Vec<f64>>,
-    periodic: Option<Vec<bool>>,
-    gravity: Option<Vec<f64>>,
-    walls: Vec<(usize, f64, i32, usize)>,
-    config: ConfigArgs,
-) -> PyResult<hpm_core::Simulation<D>> {
-    let n = masses.len();
-    let q = rows::<D>(positions, "positions", Some(n))?;
-    let v = rows::<D>(velocities, "velocities", Some(n))?;
-    let periodic_v = periodic.unwrap_or_else(|| vec![false; D]);
-    if periodic_v.len() != D {
-        return Err(PyValueError::new_err(format!(
-            "periodic must have {D} entries, got {}",
-            periodic_v.len()
-        )));
-    }
-    let mut per = [false; D];
-    per.copy_from_slice(&periodic_v);
-    if per.iter().any(|&p| p) && (box_lo.is_none() || box_hi.is_none()) {
-        return Err(PyValueError::new_err(
-            "periodic axes need box_lo and box_hi",
-        ));
-    }
-    let lo = vector::<D>(&box_lo, "box_lo", Vector::<D>::zeros())?;
-    let hi = vector::<D>(&box_hi, "box_hi", Vector::<D>::zeros())?;
-    let domain = Domain::new(lo, hi, per).map_err(to_py)?;
-    let mut cfg = Config::<D>::new(config.spacing, config.dt);
-    cfg.physics.gravity = vector::<D>(&gravity, "gravity", Vector::<D>::zeros())?;
-    cfg.physics.kernel = KernelKind::parse(&config.kernel).map_err(to_py)?;
-    cfg.physics.support = config.support;
-    cfg.physics.free_surface = FreeSurface::parse(&config.free_surface).map_err(to_py)?;
-    cfg.physics.rest_density = config.rest_density;
-    cfg.skin = config.skin;
-    cfg.threads = config.threads;
-    cfg.physics.core_radius = config.core_radius;
-    cfg.physics.core_pressure = config.core_pressure;
-    cfg.physics.core_smooth = match config.core_shape.as_str() {
-        "cusp" => false,
-        "smooth" => true,
-        other => {
-            return Err(PyValueError::new_err(format!(
-                "core_shape must be 'cusp' or 'smooth', got {other:?}"
-            )))
-        }
-    };
-    // Solver options left out keep the core's one set of defaults (`SolverOptions`).
-    let o = &mut cfg.solver;
-    if let Some(v) = config.tolerance {
-        o.tolerance = v;
-    }
-    if let Some(v) = config.max_newton {
-        o.max_newton = v;
-    }
-    if let Some(v) = &config.linear_solver {
-        o.linear_solver = LinearSolverKind::parse(v).map_err(to_py)?;
-    }
-    if let Some(v) = &config.ordering {
-        o.ordering = FactorOrdering::parse(v).map_err(to_py)?;
-    }
-    if let Some(v) = &config.integrator {
-        o.integrator = Integrator::parse(v).map_err(to_py)?;
-    }
-    if let Some(v) = config.symbolic_reuse {
-        o.symbolic_reuse = v;
-    }
-    if let Some(v) = config.single_precision_solves {
-        o.single_precision_solves = v;
-    }
-    if let Some(v) = config.single_precision_factor {
-        o.single_precision_factor = v;
-    }
-    if let Some(v) = config.refactor_newton {
-        o.refactor_newton = v;
-    }
-    let input = ParticleInput {
-        positions: q,
-        velocities: v,
-        masses,
-        kinds,
-        volumes,
-    };
-    hpm_core::Simulation::with_planar_walls(input, domain, cfg, walls).map_err(to_py)
-}
-
-struct ConfigArgs {
-    dt: f64,
-    spacing: f64,
-    kernel: String,
-    support: f64,
-    tolerance: Option<f64>,
-    max_newton: Option<usize>,
-    free_surface: String,
-    rest_density: Option<f64>,
-    linear_solver: Option<String>,
-    ordering: Option<String>,
-    skin: f64,
-    threads: usize,
-    integrator: Option<String>,
-    core_radius: f64,
-    core_pressure: f64,
-    core_shape: String,
-    symbolic_reuse: Option<u64>,
-    single_precision_solves: Option<bool>,
-    single_precision_factor: Option<bool>,
-    refactor_newton: Option<u32>,
 }
 
 fn vec2d<'py, const D: usize>(
@@ -481,10 +350,23 @@ crate::engine::engine_class!(Simulation {
             s.gather_user(&ones, 1i8).into_pyarray(py)
         })
     }
-    /// Pressure λ (fluid; walls 0).
+    /// Pressure: the raw multipliers λ (Pa; fluid, walls 0), exact and what the dynamics
+    /// uses, speckled by their force-free (checkerboard) component; `pressure_smoothed`
+    /// is the field to look at.
     #[getter]
     fn pressure<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
         with_dim!(&self.inner, s => s.gather_user(s.pressure_internal(), 0.0).into_pyarray(py))
+    }
+    /// Kernel-smoothed pressure for viewing (Pa; fluid, walls 0): the Shepard-normalised
+    /// kernel average of `pressure` over the fluid neighbours within the support at the
+    /// current positions, which damps the force-free checkerboard of the raw multipliers.
+    /// Post-processing only: reading it changes nothing.
+    #[getter]
+    fn pressure_smoothed<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        with_dim!(&self.inner, s => {
+            let p = py.detach(|| s.pressure_smoothed_internal()).map_err(to_py)?;
+            Ok(s.gather_user(&p, 0.0).into_pyarray(py))
+        })
     }
     /// Density ρ (fluid; walls NaN).
     #[getter]
