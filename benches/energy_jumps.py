@@ -21,9 +21,24 @@ import shutil
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
-from hpm_rs import catalog, runner
+from hpm_rs import scenes
+
+
+def run_parameters(saved: dict[str, Any]) -> dict[str, Any]:
+    """The parameters of a saved run in today's keys: the scene's defaults, then the
+    saved ones. Folders written before the options were gathered in
+    ``hpm_rs.options.FluidOptions`` name the linear solver ``solver``, and those written
+    before ``solve_precision`` and ``skin`` existed ran with ``"single"`` and 0.3."""
+    params = scenes.SCENES["standing-wave"].defaults()
+    params.update({"solve_precision": "single", "skin": 0.3})
+    params.update(saved)
+    solver = params.pop("solver", None)
+    if solver is not None and "linear_solver" not in saved:
+        params["linear_solver"] = solver
+    return params
 
 
 def main() -> int:
@@ -34,14 +49,13 @@ def main() -> int:
     parser.add_argument("--threshold", type=float, default=1.5e-5)
     parser.add_argument("--threads", type=int, default=1)
     args = parser.parse_args()
-    catalog.load()
-    params = dict(json.loads((args.folder / "summary.json").read_text())["parameters"])
+    params = run_parameters(json.loads((args.folder / "summary.json").read_text())["parameters"])
     params["threads"] = args.threads
     tmp = Path(tempfile.mkdtemp())
     kept = args.folder / "relaxed_start.npz"
     if kept.is_file():
         shutil.copy(kept, tmp / kept.name)
-    sim = runner.SCENE_SPECS["standing-wave"].build_in(params, tmp)
+    sim = scenes.SCENES["standing-wave"].build_in(params, tmp)
     e_wave = 1000.0 * 9.81 * params["amplitude"] ** 2 * params["wavelength"] / 4.0
     dx, dt, depth = params["dx"], params["dt"], params["depth"]
     box = float(params["wavelength"])

@@ -21,7 +21,8 @@ from typing import Any
 
 import numpy as np
 from hpm_rs import scenes
-from hpm_rs.standing_wave_scene import STANDING_WAVE_SKIN, preset_parameters
+from hpm_rs.scenes import relaxed_start
+from hpm_rs.scenes.standing_wave import DEFAULTS, preset_parameters
 
 
 def build(args: argparse.Namespace, single_factor: bool) -> Any:
@@ -34,8 +35,8 @@ def build(args: argparse.Namespace, single_factor: bool) -> Any:
         with np.load(args.relaxed, allow_pickle=False) as f:
             kept = np.array(f["positions"]), np.array(f["masses"])
         # Whatever parameters the set was made with: the start is the same for both runs.
-        original = scenes._read_relaxed_start
-        scenes._read_relaxed_start = lambda path, key: kept  # type: ignore[assignment]
+        original = relaxed_start.read
+        relaxed_start.read = lambda path, key: kept  # type: ignore[assignment]
         relaxed = {"lattice": "relaxed", "relaxed_start": args.relaxed}
     try:
         return scenes.standing_wave_simulation(
@@ -44,13 +45,13 @@ def build(args: argparse.Namespace, single_factor: bool) -> Any:
             support=args.support,
             threads=args.threads,
             skin=args.skin,
-            single_precision_factor=single_factor,
+            solve_precision="single-factor" if single_factor else "single",
             **core,
             **relaxed,
         )
     finally:
         if args.relaxed:
-            scenes._read_relaxed_start = original  # type: ignore[assignment]
+            relaxed_start.read = original  # type: ignore[assignment]
 
 
 def main() -> None:
@@ -62,7 +63,7 @@ def main() -> None:
     ap.add_argument("--relaxed", default=None, help="relaxed_start.npz to start from")
     ap.add_argument("--steps", type=int, default=100)
     ap.add_argument("--threads", type=int, default=1)
-    ap.add_argument("--skin", type=float, default=STANDING_WAVE_SKIN)
+    ap.add_argument("--skin", type=float, default=DEFAULTS["skin"])
     ap.add_argument("--repeat", type=int, default=2, help="runs of each precision, alternating")
     args = ap.parse_args()
     print(

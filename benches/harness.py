@@ -25,7 +25,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from hpm_rs import catalog, cli
+from hpm_rs import cli
 
 ROOT = Path(__file__).resolve().parent
 OUT = ROOT / "results" / "harness"
@@ -285,7 +285,6 @@ def main() -> int:
     parser.add_argument("--force", action="store_true", help="rerun finished configurations")
     parser.add_argument("--plot-only", action="store_true", help="only gather and plot")
     args = parser.parse_args()
-    catalog.load()
     OUT.mkdir(parents=True, exist_ok=True)
     machine = (
         f"{os.cpu_count()}-core {platform.machine()} {platform.system()}, "

@@ -39,8 +39,22 @@ try:
 except ImportError as exc:  # pragma: no cover - optional bench dependencies
     raise SystemExit(f"this bench needs scipy and pyamg: pip install scipy pyamg ({exc})")
 
-from hpm_rs import runner, scenes
-from hpm_rs.standing_wave_scene import StandingWave
+from hpm_rs import scenes
+from hpm_rs.io.checkpoint import CHECKPOINT, load_checkpoint
+
+
+def run_parameters(saved: dict[str, Any]) -> dict[str, Any]:
+    """The parameters of a saved run in today's keys: the scene's defaults, then the
+    saved ones. Folders written before the options were gathered in
+    ``hpm_rs.options.FluidOptions`` name the linear solver ``solver``, and those written
+    before ``solve_precision`` and ``skin`` existed ran with ``"single"`` and 0.3."""
+    params = scenes.SCENES["standing-wave"].defaults()
+    params.update({"solve_precision": "single", "skin": 0.3})
+    params.update(saved)
+    solver = params.pop("solver", None)
+    if solver is not None and "linear_solver" not in saved:
+        params["linear_solver"] = solver
+    return params
 
 
 def simulation(args: argparse.Namespace) -> tuple[Any, str]:
@@ -48,14 +62,14 @@ def simulation(args: argparse.Namespace) -> tuple[Any, str]:
         sim = scenes.standing_wave_simulation(spacing=args.dx, support=args.support, threads=2)
         return sim, f"square lattice, dx {args.dx:g}, support {args.support:g}, t = 0"
     folder = Path(args.run)
-    params = json.loads((folder / "summary.json").read_text())["parameters"]
+    params = run_parameters(json.loads((folder / "summary.json").read_text())["parameters"])
     with tempfile.TemporaryDirectory() as tmp:
         if (folder / "relaxed_start.npz").exists():
             shutil.copy(folder / "relaxed_start.npz", tmp)
-        sim = StandingWave().build_in(params, Path(tmp))
+        sim = scenes.SCENES["standing-wave"].build_in(params, Path(tmp))
     where = "t = 0"
     if not args.start:
-        state = runner.load_checkpoint(folder / "checkpoint.npz")["state"]
+        state = load_checkpoint(folder / CHECKPOINT)["state"]
         sim.load_state(state)
         where = f"t = {sim.time:.3f} s (checkpoint)"
     return sim, f"{folder.name}, {where}"

@@ -23,8 +23,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from hpm_rs.scenes import standing_wave_simulation
-from hpm_rs.standing_wave_scene import preset_parameters, solve_options
+from hpm_rs.scenes import preset_parameters, standing_wave_simulation
 
 KEEP = Path(__file__).resolve().parent / "results" / "tmp-refactor"
 
@@ -51,12 +50,8 @@ def main() -> int:
         "core_pressure": preset["core_pressure"],
         "threads": args.threads,
     }
-    # Only the precision flags: the skin stays the function's default, the policy varies below.
-    precision = {
-        k: v
-        for k, v in solve_options({"solve_precision": args.solve_precision}).items()
-        if k.startswith("single_precision")
-    }
+    # Only the precision: the skin stays the function's default, the policy varies below.
+    precision = {"solve_precision": args.solve_precision}
     if args.relaxed_from is not None:
         source = args.relaxed_from
         relax_time = 2.0  # the scenes' default, which the preset's runs use

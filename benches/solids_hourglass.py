@@ -12,7 +12,7 @@ import sys
 import time
 
 import numpy as np
-from hpm_rs import ElasticSimulation, solids
+from hpm_rs import ElasticSimulation, scenes
 
 
 def non_affine_residual(sim: ElasticSimulation, x_ref: np.ndarray, radius: float) -> float:
@@ -26,26 +26,31 @@ def non_affine_residual(sim: ElasticSimulation, x_ref: np.ndarray, radius: float
 
 
 def main(name: str, extra: dict[str, object]) -> None:
-    scene = solids.SCENES[name]
+    spec = scenes.SCENES[name]
+    unknown = sorted(set(extra) - set(spec.defaults()))
+    if unknown:
+        raise SystemExit(f"unknown parameter(s) of {name}: {', '.join(unknown)}")
     for kappa in (0.0, 0.1, 1.0):
-        opts = {k: v for k, v in scene.defaults.items() if k not in ("t_end", "samples")}
-        opts.update(extra)
-        opts["hourglass"] = kappa
-        sim = scene.build(**opts)
-        ctx = scene.context(sim, **opts)
+        params = spec.defaults()
+        params.update(extra)
+        params["hourglass"] = kappa
+        if "dt" not in extra:  # the scene's 0.3 dx / c for the spacing given
+            params["dt"] = spec.step_for(params)
+        sim = spec.build(params)
+        ctx = spec.start(sim, params)
         x_ref, radius = sim.positions.copy(), float(sim.info()["support_radius"])
-        n = int(np.ceil(scene.defaults["t_end"] / sim.dt))
+        n = int(np.ceil(params["t_end"] / sim.dt))
         every = max(1, n // 600)
-        rows = [scene.row(sim, ctx)]
+        rows = [spec.sample(sim, params, ctx)]
         worst, done, t0 = 0.0, 0, time.time()
         while done < n:
             k = min(every, n - done)
             sim.step(k)
             done += k
-            rows.append(scene.row(sim, ctx))
+            rows.append(spec.sample(sim, params, ctx))
             if done % (every * 60) == 0:
                 worst = max(worst, non_affine_residual(sim, x_ref, radius))
-        s = scene.summarize(sim, ctx, rows)
+        s = spec.summarize(sim, params, ctx, rows, {})
         keys = ("period_ratio", "restitution", "energy_error_max_rel", "min_jacobian")
         e_hg = max(r["e_hourglass"] for r in rows) / rows[0]["e_total"]
         print(

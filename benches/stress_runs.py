@@ -23,27 +23,27 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from hpm_rs import _core, catalog, runner, stress
+from hpm_rs import _core, cli, scenes
+from hpm_rs.run import stress
+from hpm_rs.util import describe, jsonable
 
 OUT = Path(__file__).resolve().parent / "results" / "stress"
 
 
-def _params(spec: runner.SceneSpec, argv: list[str]) -> dict[str, Any]:
-    from hpm_rs import cli
-
-    args = cli.build_parser().parse_args(["run", spec.name, *argv])
-    return {**spec.parameters(args), "dt": args.dt, "threads": 0}
+def _params(spec: scenes.SceneSpec, argv: list[str]) -> dict[str, Any]:
+    """The parameters of ``hpm-rs run NAME ARGV…``, on all cores."""
+    return {**spec.run_parameters(spec.parser().parse_args(argv)), "threads": 0}
 
 
 def wave_50s(quick: bool) -> dict[str, Any]:
-    spec = runner.SCENE_SPECS["standing-wave"]
+    spec = scenes.SCENES["standing-wave"]
     params = _params(spec, ["--dx", "0.04", "--dt", "2e-3"])
     t_end = 10.0 if quick else 50.0
     return stress.energy_drift(spec, params, t_end)
 
 
 def breaking_wave(quick: bool) -> dict[str, Any]:
-    spec = runner.SCENE_SPECS["standing-wave"]
+    spec = scenes.SCENES["standing-wave"]
     params = _params(
         spec, ["--dx", "0.04", "--dt", "1e-3", "--amplitude", "0.3", "--free-surface", "unilateral"]
     )
@@ -61,7 +61,7 @@ def breaking_wave(quick: bool) -> dict[str, Any]:
                 res["error"] = "non-finite positions (should have been an exception)"
                 break
     except (_core.SimulationError, ValueError) as exc:
-        res["error"] = runner.describe(exc)
+        res["error"] = describe(exc)
     q = np.asarray(sim.positions)
     h = sim.diagnostics()
     res.update(
@@ -80,15 +80,13 @@ def breaking_wave(quick: bool) -> dict[str, Any]:
 
 
 def dam_break(dim: int, quick: bool) -> dict[str, Any] | None:
-    spec = runner.SCENE_SPECS.get("dam-break")
+    spec = scenes.SCENES.get("dam-break")
     if spec is None:
         return None
     out = OUT / f"dam-break-{dim}d"
     argv = ["run", "dam-break", "--dim", str(dim), "--quiet", "--out", str(out)]
     if quick:
         argv += ["--t-end", "0.2"]
-    from hpm_rs import cli
-
     t0 = time.perf_counter()
     code = cli.main(argv)
     summary = json.loads((out / "summary.json").read_text())
@@ -102,7 +100,7 @@ def dam_break(dim: int, quick: bool) -> dict[str, Any] | None:
 
 
 def reversibility(quick: bool) -> list[dict[str, Any]]:
-    spec = runner.SCENE_SPECS["standing-wave"]
+    spec = scenes.SCENES["standing-wave"]
     rows = []
     steps = (25, 50, 100, 200) if quick else (25, 50, 100, 200, 400, 1000)
     for tol in (1e-10, 1e-13):
@@ -118,7 +116,6 @@ def main() -> int:
     parser.add_argument("--quick", action="store_true", help="short versions")
     parser.add_argument("--only", action="append", default=[], help="run only these")
     args = parser.parse_args()
-    catalog.load()
     OUT.mkdir(parents=True, exist_ok=True)
     want = set(args.only) or {
         "wave-50s",
@@ -170,7 +167,7 @@ def main() -> int:
                 f"{r['moved_spacings']:.2f}"
             )
     path = OUT / "stress_runs.json"
-    path.write_text(json.dumps(runner.jsonable(results), indent=2) + "\n")
+    path.write_text(json.dumps(jsonable(results), indent=2) + "\n")
     print(f"wrote {path}")
     return 0
 

@@ -2,7 +2,7 @@
 
 Without it (a fresh checkout, nothing built) the session stops at once with one message
 saying how to build it, instead of skipping every test that needs it. ``HPM_PURE_PYTHON=1``
-runs the pure-Python modules' tests alone (``hpm_rs.theory``, ``hpm_rs.surface``): the
+runs the pure-Python tests alone (``hpm_rs.analysis``, the package's import structure): the
 package is then registered from ``python/hpm_rs`` without running its ``__init__``.
 """
 

@@ -387,7 +387,9 @@ def test_the_core_shape_reaches_the_solver_and_changes_only_a_close_pair() -> No
 def test_a_single_precision_factor_keeps_the_trajectory_and_resumes_bit_for_bit() -> None:
     runs = {}
     for single in (False, True):
-        sim = standing_wave_simulation(spacing=0.05, dt=2e-3, single_precision_factor=single)
+        sim = standing_wave_simulation(
+            spacing=0.05, dt=2e-3, solve_precision="single-factor" if single else "single"
+        )
         sim.step(20)
         info = sim.info()
         assert info["single_precision_factor"] is single
@@ -401,7 +403,7 @@ def test_a_single_precision_factor_keeps_the_trajectory_and_resumes_bit_for_bit(
     # The counters travel with the state, and a resumed run continues bit for bit.
     sim = runs[True]
     state = sim.state()
-    resumed = standing_wave_simulation(spacing=0.05, dt=2e-3, single_precision_factor=True)
+    resumed = standing_wave_simulation(spacing=0.05, dt=2e-3, solve_precision="single-factor")
     resumed.load_state(state)
     assert resumed.info()["single_factorizations"] == sim.info()["single_factorizations"]
     sim.step(10)
@@ -410,12 +412,12 @@ def test_a_single_precision_factor_keeps_the_trajectory_and_resumes_bit_for_bit(
     # A state written before these counters existed loads, with them at zero.
     new_keys = ("single_factor", "double_factor_retries")
     old = {k: v for k, v in state.items() if not k.startswith(new_keys)}
-    again = standing_wave_simulation(spacing=0.05, dt=2e-3, single_precision_factor=True)
+    again = standing_wave_simulation(spacing=0.05, dt=2e-3, solve_precision="single-factor")
     again.load_state(old)
     assert again.info()["single_factorizations"] == 0
     assert again.info()["double_factor_retries"] == 0
     # The precision of the factor is part of the parameters a state belongs to.
-    double = standing_wave_simulation(spacing=0.05, dt=2e-3, single_precision_factor=False)
+    double = standing_wave_simulation(spacing=0.05, dt=2e-3, solve_precision="single")
     with pytest.raises(ValueError, match="fingerprint"):
         double.load_state(state)
 
@@ -599,45 +601,24 @@ def test_newton_matrix_is_g_m_inverse_g_transpose_from_finite_differences() -> N
 
 
 def test_every_front_takes_the_cores_one_set_of_solver_defaults() -> None:
-    # One SolverOptions in the core holds the defaults; the Python helpers, the command
-    # line's scenes and the constructors (which leave options out) must agree with it.
-    import inspect
-
-    from hpm_rs import scenes, standing_wave_scene
+    # hpm_rs.options.FluidOptions holds the Python side's one set of defaults: its solver
+    # fields are the core's SolverOptions and its physics fields what a Simulation built
+    # without options runs with; every fluid scene's flags start from it (with only the
+    # scene's declared overrides), and the builders run with it.
+    from hpm_rs import options, scenes
+    from hpm_rs.cli.run import scene_parser
+    from hpm_rs.options import FluidOptions
+    from hpm_rs.scenes import dam_break, standing_wave
 
     core = _core.solver_defaults()
     assert core["single_precision_factor"] is True and core["tolerance"] == 1e-10
-    names = {
-        "tolerance": "tolerance",
-        "integrator": "integrator",
-        "ordering": "ordering",
-        "linear_solver": "linear_solver",
-        "symbolic_reuse": "symbolic_reuse",
-        "single_precision_solves": "single_precision_solves",
-        "single_precision_factor": "single_precision_factor",
-        "refactor_newton": "refactor_newton",
-    }
-    for helper in (
-        scenes.standing_wave_simulation,
-        scenes.particle_simulation,
-        scenes.dam_break_simulation,
-    ):
-        params = inspect.signature(helper).parameters
-        for arg, key in names.items():
-            assert params[arg].default == core[key], (helper.__name__, arg)
-    cli = standing_wave_scene.FLUID_DEFAULTS
-    assert cli["tolerance"] == core["tolerance"]
-    assert cli["solver"] == core["linear_solver"]
-    assert cli["ordering"] == core["ordering"]
-    assert cli["integrator"] == core["integrator"]
-    assert cli["symbolic_reuse"] == core["symbolic_reuse"]
-    assert cli["refactor_newton"] == core["refactor_newton"]
-    precision = standing_wave_scene.solve_options(cli)
-    assert precision["single_precision_factor"] == core["single_precision_factor"]
-    assert precision["single_precision_solves"] == core["single_precision_solves"]
-    # A constructor that leaves them out runs with them.
-    info = standing_wave_simulation(spacing=0.1, dt=2e-3).info()
-    sim = _core.Simulation(
+    d = FluidOptions()
+    for key in ("tolerance", "integrator", "ordering", "linear_solver"):
+        assert getattr(d, key) == core[key], key
+    assert d.symbolic_reuse == core["symbolic_reuse"]
+    assert d.refactor_newton == core["refactor_newton"]
+    kw = d.core_kwargs()
+    bare = _core.Simulation(
         np.array([[0.0, 0.0], [0.05, 0.0]]),
         np.zeros((2, 2)),
         np.ones(2),
@@ -645,7 +626,32 @@ def test_every_front_takes_the_cores_one_set_of_solver_defaults() -> None:
         dt=1e-3,
         spacing=0.05,
     ).info()
-    for i in (info, sim):
-        assert i["single_precision_factor"] is True
-        assert i["tolerance"] == core["tolerance"]
-        assert i["integrator"] == core["integrator"]
+    for key in (
+        "kernel",
+        "support",
+        "free_surface",
+        "skin",
+        "core_radius",
+        "core_pressure",
+        "core_shape",
+        "tolerance",
+        "single_precision_factor",
+        "single_precision_solves",
+    ):
+        assert bare[key] == kw[key], key
+    # The command line: each fluid scene's flags at their defaults are FluidOptions with the
+    # scene's declared overrides and nothing else.
+    for spec, own in (
+        (scenes.SCENES["standing-wave"], standing_wave.DEFAULTS),
+        (scenes.SCENES["dam-break"], dam_break.DEFAULTS),
+    ):
+        params = spec.run_parameters(scene_parser(spec).parse_args([]))
+        got = options.from_params(FluidOptions, params)
+        assert options.to_params(got) == {**options.to_params(d), **own}, spec.name
+    # The builders run with the same options as their scene's command line.
+    info = scenes.standing_wave_simulation(spacing=0.1, dt=2e-3).info()
+    for key in ("tolerance", "single_precision_factor", "kernel", "support"):
+        assert info[key] == kw[key], key
+    assert info["skin"] == standing_wave.DEFAULTS["skin"]
+    dam = scenes.dam_break_simulation(width=0.1, spacing=0.05).info()
+    assert dam["free_surface"] == dam_break.DEFAULTS["free_surface"] == "unilateral"

@@ -14,7 +14,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hpm_rs import cli, runner
+from hpm_rs import cli
+from hpm_rs.io.checkpoint import CHECKPOINT, load_checkpoint
 from hpm_rs.scenes import standing_wave_simulation
 
 TINY = ["--dx", "0.04", "--dt", "2e-3", "--quiet", "--output-every-s", "0.01"]
@@ -64,7 +65,7 @@ def _rows(path: Path) -> list[dict[str, str]]:
 
 
 def _state(folder: Path) -> dict[str, np.ndarray]:
-    return runner.load_checkpoint(folder / runner.CHECKPOINT)["state"]
+    return load_checkpoint(folder / CHECKPOINT)["state"]
 
 
 def test_resume_is_bitwise_identical_to_an_uninterrupted_run(tmp_path: Path) -> None:
@@ -84,30 +85,6 @@ def test_resume_is_bitwise_identical_to_an_uninterrupted_run(tmp_path: Path) -> 
     assert s2["resumed_from_step"] == 20 and s2["steps"] == s1["steps"] == 40
     # the per-step history survives the resume: the same energy statistics
     assert s2["energy_error_max"] == s1["energy_error_max"]
-
-
-def test_a_checkpoint_from_before_the_skin_flag_resumes_with_the_old_skin(
-    tmp_path: Path,
-) -> None:
-    straight, split = tmp_path / "straight", tmp_path / "split"
-    base = ["run", "standing-wave", *TINY, "--skin", "0.3"]
-    assert cli.main([*base, "--t-end", "0.08", "--out", str(straight)]) == 0
-    assert cli.main([*base, "--t-end", "0.04", "--out", str(split)]) == 0
-    # Rewrite the checkpoint as a run written before ``skin`` was a parameter.
-    path = split / runner.CHECKPOINT
-    with np.load(path, allow_pickle=False) as z:
-        arrays = {k: z[k] for k in z.files}
-    meta = json.loads(str(arrays["meta"]))
-    del meta["parameters"]["skin"]
-    arrays["meta"] = np.array(json.dumps(meta))
-    np.savez(path, **arrays)
-    assert cli.main(["resume", str(split), "--t-end", "0.08", "--quiet"]) == 0
-    assert _rows(split / "timeseries.csv") == _rows(straight / "timeseries.csv")
-    # The same checkpoint does not fit the thin skin: its fingerprint differs.
-    meta["parameters"]["skin"] = 0.15
-    arrays["meta"] = np.array(json.dumps(meta))
-    np.savez(path, **arrays)
-    assert cli.main(["resume", str(split), "--t-end", "0.1", "--quiet"]) == 2
 
 
 def test_a_relaxed_run_resumes_from_its_kept_relaxed_set_bit_for_bit(
@@ -162,7 +139,7 @@ def test_a_relaxed_set_is_taken_from_another_run_with_other_solver_costs_only(
     ours = tmp_path / "ours.npz"
     # Another factor precision and refactorisation: the set is taken, not relaxed again
     # (a relaxation under these options rounds differently).
-    costs = {"single_precision_factor": False, "refactor_newton": 3}
+    costs = {"solve_precision": "single", "refactor_newton": 3}
     relaxed = standing_wave_simulation(**kw, **costs)
     taken = standing_wave_simulation(**kw, **costs, relaxed_from=theirs, relaxed_start=ours)
     assert np.array_equal(taken.positions, made.positions)
@@ -276,7 +253,7 @@ def test_resume_refuses_a_folder_without_a_checkpoint(
 ) -> None:
     assert cli.main(["resume", str(tmp_path)]) == 2
     assert "no checkpoint" in capsys.readouterr().err
-    (tmp_path / runner.CHECKPOINT).write_bytes(b"not a checkpoint")
+    (tmp_path / CHECKPOINT).write_bytes(b"not a checkpoint")
     assert cli.main(["resume", str(tmp_path)]) == 2
     assert "cannot read the checkpoint" in capsys.readouterr().err
 

@@ -49,7 +49,7 @@ def test_run_standing_wave(tmp_path: Path) -> None:
     # lattice's surface half a spacing low (its top particles' centres lie below η0), and
     # from there the centre rises as the trough starts to fill (a wrong sign of gravity or
     # of the pressure force would make it fall).
-    from hpm_rs import theory
+    from hpm_rs.analysis import theory
 
     t = np.array([float(r["t"]) for r in rows])
     eta = np.array([float(r["eta_centre"]) for r in rows])

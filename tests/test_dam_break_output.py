@@ -102,9 +102,11 @@ def test_vtk_series_parses_back(run_dir: Path) -> None:
         np.testing.assert_array_equal(mesh.points[:, 2], 0.0)
         np.testing.assert_array_equal(mesh.point_data["velocity"][:, :2], h5.velocities[k])
         np.testing.assert_array_equal(mesh.point_data["pressure"], h5.pressure[k])
+        np.testing.assert_array_equal(mesh.point_data["pressure_smoothed"], h5.pressure_smoothed[k])
         np.testing.assert_array_equal(mesh.point_data["kind"], h5.kinds)
     vtk = hpm_rs.load(run_dir / "frames.pvd")
     np.testing.assert_array_equal(vtk.positions, h5.positions)
+    np.testing.assert_array_equal(vtk.pressure_smoothed, h5.pressure_smoothed)
     np.testing.assert_array_equal(vtk.density, h5.density)
 
 

@@ -450,7 +450,7 @@ def scene_texts(draw: Any) -> str:
 @FUZZ
 @given(text=scene_texts())
 def test_the_scene_loader_names_every_problem(text: str, tmp_path_factory: Any) -> None:
-    from hpm_rs.scenefile import SceneFileError, load_scene
+    from hpm_rs.scenes import SceneFileError, load_scene
 
     path = tmp_path_factory.mktemp("scene") / "scene.toml"
     path.write_text(text, encoding="utf-8")

@@ -9,8 +9,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hpm_rs import cli, load, runner
-from hpm_rs.scenefile import key_lines
+from hpm_rs import cli, load
+from hpm_rs.io.checkpoint import CHECKPOINT, load_checkpoint
+from hpm_rs.io.scenefile import key_lines
 
 
 def _set(text: str, key: str, value: str) -> str:
@@ -238,7 +239,7 @@ def test_elastic_bodies_in_a_scene_file(tmp_path: Path) -> None:
         walls=[([0.0, 1.0], 0.0)],
     )
     sim.step(200)
-    final = np.asarray(runner.load_checkpoint(out / runner.CHECKPOINT)["state"]["positions"])
+    final = np.asarray(load_checkpoint(out / CHECKPOINT)["state"]["positions"])
     assert np.array_equal(final, np.asarray(sim.state()["positions"]))
     assert float(np.min(sim.positions[:, 1])) > 0.0  # the wall holds
     # momentum along the wall is kept (gravity and the wall act along y only)

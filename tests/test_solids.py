@@ -10,9 +10,23 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hpm_rs import ElasticSimulation, NonFiniteError, solids
+from hpm_rs import ElasticSimulation, NonFiniteError, run_scene, scenes, solids
+from hpm_rs.analysis.plate import plate_mode_velocity
 
 MAT = solids.Material("neo_hookean", 1000.0, 2.0e6, 0.3975)
+
+
+def _run(name: str, out: Path, samples: int | None = None, **params: object) -> dict:
+    """The scene through the run loop of ``hpm-rs run``; ``samples`` rows over the run."""
+    if samples is not None:
+        t_end = float(params.get("t_end", scenes.SCENES[name].default_t_end))  # type: ignore[arg-type]
+        params["output_every_s"] = t_end / samples
+    return run_scene(name, out, **params)
+
+
+def _step(name: str, cfl: float = 0.3, **params: object) -> float:
+    """The scene's time step at CFL number ``cfl`` (its default is 0.3)."""
+    return cfl / 0.3 * scenes.SCENES[name].step_for(params)
 
 
 def _block(n: int = 6, dx: float = 0.01, **kw: object) -> ElasticSimulation:
@@ -58,7 +72,7 @@ def test_forces_are_gradients_of_the_energy_through_the_binding() -> None:
 
 
 def test_spinning_plate_conserves_momenta_and_energy(tmp_path: Path) -> None:
-    s = solids.run_scene("spinning-plate", tmp_path, dx=0.01, t_end=0.02, samples=50)
+    s = _run("spinning-plate", tmp_path, dx=0.01, t_end=0.02, samples=50)
     assert s["angular_momentum_drift_rel"] < 1e-12
     assert s["momentum_drift_abs"] < 1e-12 * abs(s["angular_momentum_initial"]) / 0.05
     # Störmer-Verlet: bounded O(dt²) energy error (measured 3e-7 at the CFL-0.3 step).
@@ -71,7 +85,7 @@ def test_spinning_plate_conserves_momenta_and_energy(tmp_path: Path) -> None:
 
 
 def test_spinning_cube_3d_conserves_momenta(tmp_path: Path) -> None:
-    s = solids.run_scene("spinning-plate", tmp_path, dim=3, dx=0.02, t_end=0.01, samples=20)
+    s = _run("spinning-plate", tmp_path, dim=3, dx=0.02, t_end=0.01, samples=20)
     assert s["n_particles"] == 125
     assert s["angular_momentum_drift_rel"] < 1e-12
     assert s["energy_error_max_rel"] < 1e-5
@@ -116,10 +130,8 @@ def test_oscillating_plate_period_converges_to_thin_plate_theory(tmp_path: Path)
     # CI economy: CFL 0.5 (the period is the same to 4e-4) and 0.5 s (three crossings).
     runs = {}
     for n in (4, 6):
-        dt = solids.default_dt("oscillating-plate", cfl=0.5, dx=0.02 / n)
-        runs[n] = solids.run_scene(
-            "oscillating-plate", tmp_path / f"l{n}", dx=0.02 / n, dt=dt, t_end=0.5
-        )
+        dt = _step("oscillating-plate", cfl=0.5, dx=0.02 / n)
+        runs[n] = _run("oscillating-plate", tmp_path / f"l{n}", dx=0.02 / n, dt=dt, t_end=0.5)
     r4, r6 = runs[4], runs[6]
     e4, e6 = r4["period_ratio"] - 1, r6["period_ratio"] - 1
     assert 0 < e6 < 0.15, r6["period_ratio"]
@@ -135,12 +147,12 @@ def test_oscillating_plate_period_converges_to_thin_plate_theory(tmp_path: Path)
 
 def test_plate_mode_shape_matches_the_paper_normalisation() -> None:
     # [M(cos kL − cosh kL) − N(sin kL − sinh kL)]/Q = 1 at the tip; 0 at the root.
-    v = solids.plate_mode_velocity([0.0, 0.2], 0.2, 1.0, 1.0)
+    v = plate_mode_velocity([0.0, 0.2], 0.2, 1.0, 1.0)
     assert v[0] == 0.0 and v[1] == pytest.approx(1.0, rel=1e-12)
 
 
 def test_colliding_rings_bounce_without_interpenetration(tmp_path: Path) -> None:
-    s = solids.run_scene("colliding-rings", tmp_path, dx=0.0025, samples=200)
+    s = _run("colliding-rings", tmp_path, dx=0.0025, samples=200)
     assert s["bounced"], s
     assert s["x_gap_min_over_dx"] > 0.3  # measured 0.64 (dx 0.002), never overlapping
     assert s["min_distance_over_dx"] > 0.5
@@ -250,13 +262,14 @@ def test_bad_arrays_raise_value_error() -> None:
     with pytest.raises(ValueError, match="at least one particle"):
         ElasticSimulation(np.zeros((0, 2)), np.zeros((0, 2)), [], **KW)  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="unknown scene"):
-        solids.run_scene("jelly", Path("."))
-    with pytest.raises(ValueError, match="unknown option"):
-        solids.run_scene("spinning-plate", Path("."), colour="red")
+        _run("jelly", Path("."))
+    with pytest.raises(ValueError, match="unknown parameter"):
+        _run("spinning-plate", Path("."), colour="red")
 
 
 def test_cli_runs_the_elastic_scenes_and_resumes_bit_for_bit(tmp_path: Path) -> None:
-    from hpm_rs import cli, runner
+    from hpm_rs import cli
+    from hpm_rs.io.checkpoint import CHECKPOINT, load_checkpoint
 
     rings = tmp_path / "rings"
     args = ["--dx", "0.0025", "--t-end", "0.002", "--output-every-s", "2e-4", "--quiet"]
@@ -273,8 +286,8 @@ def test_cli_runs_the_elastic_scenes_and_resumes_bit_for_bit(tmp_path: Path) -> 
     assert cli.main(["run", "spinning-plate", *spin, "--t-end", "0.004", "--out", str(half)]) == 0
     assert cli.main(["resume", str(half), "--t-end", "0.008", "--quiet"]) == 0
     assert cli.main(["run", "spinning-plate", *spin, "--t-end", "0.008", "--out", str(full)]) == 0
-    a = runner.load_checkpoint(half / runner.CHECKPOINT)["state"]
-    b = runner.load_checkpoint(full / runner.CHECKPOINT)["state"]
+    a = load_checkpoint(half / CHECKPOINT)["state"]
+    b = load_checkpoint(full / CHECKPOINT)["state"]
     assert int(a["step_count"]) == int(b["step_count"]) == 400
     assert np.array_equal(a["positions"], b["positions"])
     assert np.array_equal(a["momenta"], b["momenta"])
@@ -284,27 +297,22 @@ def test_cli_runs_the_elastic_scenes_and_resumes_bit_for_bit(tmp_path: Path) -> 
 
 
 def test_the_cli_scales_the_explicit_step_with_the_spacing(tmp_path: Path) -> None:
-    from hpm_rs import catalog, cli, runner, scenefile
+    from hpm_rs.cli.run import parse_run
 
-    catalog.load()
-    spec = runner.SCENE_SPECS["oscillating-plate"]
-    args = cli.build_parser().parse_args(["run", "oscillating-plate", "--dx", "0.005"])
-    params = cli.run_parameters(spec, args, tmp_path)
-    coarse = cli.run_parameters(
-        spec, cli.build_parser().parse_args(["run", "oscillating-plate", "--dx", "0.01"]), tmp_path
-    )
+    params = parse_run("oscillating-plate", ["--dx", "0.005"])[1]
+    coarse = parse_run("oscillating-plate", ["--dx", "0.01"])[1]
     assert params["dt"] == pytest.approx(0.5 * coarse["dt"], rel=1e-12)
-    assert params["dt"] == pytest.approx(solids.default_dt("oscillating-plate", dx=0.005))
+    # 0.3 dx / c with c the plate material's fastest wave speed
+    assert params["dt"] == pytest.approx(0.3 * 0.005 / MAT.wave_speed, rel=1e-12)
     # an explicit --dt wins
-    args = cli.build_parser().parse_args(["run", "oscillating-plate", "--dt", "1e-6"])
-    assert cli.run_parameters(spec, args, tmp_path)["dt"] == 1e-6
+    assert parse_run("oscillating-plate", ["--dt", "1e-6"])[1]["dt"] == 1e-6
     # a written scene file leaves dt out, and loading it (with another spacing) scales it
-    text = scenefile.scene_toml("oscillating-plate")
+    text = scenes.scene_toml("oscillating-plate")
     assert "\n# dt =" in text
     path = tmp_path / "plate.toml"
     lines = ["dx = 0.005" if ln.startswith("dx =") else ln for ln in text.splitlines()]
     path.write_text("\n".join(lines) + "\n")
-    loaded = scenefile.load_scene(path)
+    loaded = scenes.load_scene(path)
     assert loaded.params["dt"] == pytest.approx(params["dt"], rel=1e-12)
 
 
@@ -335,11 +343,11 @@ def test_incompressible_block_holds_its_volume_and_oscillates_back(tmp_path: Pat
     # keeps every J_i = 1 to the Newton tolerance at every step, the energy error is
     # bounded and second order in dt, and the block swings back through its reference
     # width (0.095 m between the outer particles' centres).
-    dt = solids.default_dt("incompressible-block")
+    dt = _step("incompressible-block")
     runs = {}
     for f in (1.0, 0.5):
         out = tmp_path / f"dt{f}"
-        runs[f] = solids.run_scene("incompressible-block", out, dt=f * dt, t_end=0.015)
+        runs[f] = _run("incompressible-block", out, dt=f * dt, t_end=0.015)
     s = runs[1.0]
     # Measured: 9.7e-11 and 1e-10 (the tolerance is 1e-10).
     assert s["residual_max"] <= 1e-10 and runs[0.5]["residual_max"] <= 1e-10
@@ -352,7 +360,7 @@ def test_incompressible_block_holds_its_volume_and_oscillates_back(tmp_path: Pat
     assert s["width_initial"] == pytest.approx(1.2 * 0.095)
     assert s["width_min"] < 0.095
     assert s["width_max"] < 1.02 * s["width_initial"]
-    sim = solids.SCENES["incompressible-block"].build()
+    sim = scenes.incompressible_block_simulation()
     sim.step(50)
     assert sim.diagnostics()["residual_max"].max() <= 1e-10
     assert (out / "width.png").stat().st_size > 0

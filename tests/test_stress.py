@@ -6,7 +6,8 @@ import json
 from pathlib import Path
 
 import pytest
-from hpm_rs import catalog, cli, runner, stress
+from hpm_rs import cli, scenes
+from hpm_rs.run import stress
 
 SMALL = ["--dx", "0.1", "--dt", "4e-3", "--quiet"]
 
@@ -47,10 +48,9 @@ def test_stress_battery_on_a_coarse_standing_wave(tmp_path: Path) -> None:
 
 
 def test_a_scene_whose_own_dt_fails_says_so() -> None:
-    catalog.load()
-    spec = runner.SCENE_SPECS["standing-wave"]
+    spec = scenes.SCENES["standing-wave"]
     params = {
-        **spec.parameters(cli.build_parser().parse_args(["run", "standing-wave"])),
+        **spec.defaults(),
         "dx": 0.1,
         "dt": 0.2,
         "threads": 1,

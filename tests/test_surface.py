@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from hpm_rs import surface
+from hpm_rs.analysis import surface
 
 
 class StepColour:

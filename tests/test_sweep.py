@@ -12,7 +12,8 @@ import pytest
 
 pytest.importorskip("distributed")
 
-from hpm_rs import cli, sweep
+from hpm_rs import cli
+from hpm_rs.run import sweep
 
 GRID = ["--param", "dx=0.1,0.05", "--param", "dt=4e-3,2e-3"]
 FIXED = ["--t-end", "0.04"]

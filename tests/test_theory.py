@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hpm_rs import theory
+from hpm_rs.analysis import theory
 
 A, H, LAM, G = 0.1, 1.0, 2.0, 9.81
 

@@ -7,7 +7,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hpm_rs import cli, theory
+from hpm_rs import cli
+from hpm_rs.analysis import theory
 
 
 def _trough_time(out: Path) -> float:

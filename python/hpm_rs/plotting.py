@@ -11,97 +11,25 @@ from __future__ import annotations
 
 import contextlib
 import json
-import math
 import os
-from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from . import runner
+from . import scenes
+from .io.checkpoint import CHECKPOINT, load_checkpoint
+from .io.frames import load
+from .io.timeseries import read_rows
+from .scenes.drawing import bounds, marker_size
+from .util import describe
 
-__all__ = ["animate", "particle_panels", "redraw"]
-
-
-def _bounds(points: Sequence[np.ndarray]) -> tuple[float, float, float, float]:
-    allp = np.concatenate([np.asarray(p)[:, :2] for p in points])
-    lo, hi = allp.min(axis=0), allp.max(axis=0)
-    return float(lo[0]), float(hi[0]), float(lo[1]), float(hi[1])
-
-
-def _marker_size(width_in: float, x_span: float, dx: float) -> float:
-    pts_per_m = 0.8 * width_in * 72.0 / max(x_span, 1e-12)
-    return max(0.05, (0.9 * dx * pts_per_m) ** 2)
-
-
-def particle_panels(path: Path, snapshots: list[dict[str, Any]], params: dict[str, Any]) -> bool:
-    """One panel per snapshot: wall particles grey, fluid particles coloured by pressure
-    (the x–y plane; in 3D the particles nearest the mid-plane in z)."""
-    from matplotlib.colors import Normalize
-    from matplotlib.figure import Figure
-
-    if not snapshots:
-        return False
-    dx = float(params.get("dx", params.get("spacing", 0.01)))
-    selected = []
-    for s in snapshots:
-        pos, kinds, p = s["positions"], s["kinds"], s["pressure"]
-        if pos.shape[1] == 3:
-            z = pos[:, 2]
-            mid = 0.5 * (np.min(z[kinds == 0]) + np.max(z[kinds == 0]))
-            zc = z[np.argmin(np.abs(z - mid))]
-            sel = np.abs(z - zc) < 0.5 * dx
-            pos, kinds, p = pos[sel], kinds[sel], p[sel]
-        selected.append((s, pos, kinds, p))
-    fluid_p = np.concatenate([p[k == 0] for _, _, k, p in selected])
-    finite = fluid_p[np.isfinite(fluid_p)]
-    # The 99th percentile: a few particles at an impact would wash out the rest.
-    vmax = float(np.percentile(finite, 99.0)) if finite.size else 1.0
-    vmin = min(0.0, float(np.percentile(finite, 1.0))) if finite.size else 0.0
-    norm = Normalize(vmin=vmin, vmax=vmax if vmax > vmin else vmin + 1.0)
-    x0, x1, y0, y1 = _bounds([pos for _, pos, _, _ in selected])
-    n = len(selected)
-    cols = 2 if n > 1 else 1
-    rows = math.ceil(n / cols)
-    width_in = 5.0
-    panel_h = width_in * (y1 - y0) / max(x1 - x0, 1e-12) + 0.5
-    fig = Figure(figsize=(cols * width_in + 1.0, rows * panel_h + 0.3), layout="constrained")
-    axes = np.atleast_1d(fig.subplots(rows, cols, squeeze=False).ravel())
-    size = _marker_size(width_in, x1 - x0, dx)
-    mappable = None
-    for ax, (snap, pos, kinds, p) in zip(axes, selected):
-        wall = kinds != 0
-        ax.scatter(pos[wall, 0], pos[wall, 1], s=size, c="0.6", marker="s", linewidths=0)
-        mappable = ax.scatter(
-            pos[~wall, 0],
-            pos[~wall, 1],
-            s=size,
-            c=p[~wall],
-            cmap="viridis",
-            norm=norm,
-            linewidths=0,
-        )
-        ax.set_xlim(x0 - dx, x1 + dx)
-        ax.set_ylim(y0 - dx, y1 + dx)
-        ax.set_aspect("equal")
-        ax.set_title(f"t = {float(snap['t']):.3f} s", fontsize="small", loc="left")
-    for ax in axes[n:]:
-        ax.set_visible(False)
-    if mappable is not None:
-        fig.colorbar(
-            mappable, ax=list(axes[:n]), label="pressure λ [Pa] (1st–99th percentile)", shrink=0.6
-        )
-    fig.savefig(path, dpi=110)
-    return True
+__all__ = ["animate", "redraw"]
 
 
 def redraw(folder: str | os.PathLike[str]) -> list[str]:
     """Draws the plots of the run in ``folder`` again; returns the file names written.
     Raises ``ValueError`` if the folder is not a run folder."""
-    from . import catalog
-
-    catalog.load()
     out = Path(folder)
     summary_path = out / "summary.json"
     if not summary_path.is_file():
@@ -109,21 +37,21 @@ def redraw(folder: str | os.PathLike[str]) -> list[str]:
     try:
         summary = json.loads(summary_path.read_text(encoding="utf-8"))
     except (OSError, ValueError) as exc:
-        raise ValueError(f"cannot read {summary_path}: {runner.describe(exc)}") from None
+        raise ValueError(f"cannot read {summary_path}: {describe(exc)}") from None
     name = summary.get("scene")
-    spec = runner.SCENE_SPECS.get(str(name))
+    spec = scenes.SCENES.get(str(name))
     if spec is None:
         raise ValueError(f"{summary_path}: unknown scene {name!r}")
     params = dict(summary.get("parameters") or {})
-    rows = runner._read_rows(out / "timeseries.csv", 2**62)
+    rows = read_rows(out / "timeseries.csv")
     snapshots: list[dict[str, Any]] = []
-    ck = out / runner.CHECKPOINT
+    ck = out / CHECKPOINT
     if ck.is_file():
-        snapshots = runner.load_checkpoint(ck)["snapshots"]
+        snapshots = load_checkpoint(ck)["snapshots"]
     try:
         return spec.plots(out, params, rows, snapshots, summary)
     except (KeyError, TypeError) as exc:
-        raise ValueError(f"cannot draw the plots of {out}: {runner.describe(exc)}") from None
+        raise ValueError(f"cannot draw the plots of {out}: {describe(exc)}") from None
 
 
 def animate(
@@ -136,14 +64,13 @@ def animate(
 ) -> Path:
     """Animates the particle frames of the run in ``folder`` into ``output`` (``.gif``
     with Pillow, ``.mp4`` with ffmpeg; default ``folder/animation.gif``). Fluid particles
-    are coloured by ``field`` (``pressure``, ``speed`` or ``density``), wall particles
+    are coloured by ``field`` (``pressure``: the smoothed field; ``pressure-raw``: the
+    multipliers λ; ``speed`` or ``density``), wall particles
     grey. Returns the path written; raises ``ValueError`` when there are no frames or no
     writer for the format."""
     from matplotlib import animation
     from matplotlib.colors import Normalize
     from matplotlib.figure import Figure
-
-    from .output import load
 
     data = load(folder)
     if data.n_frames == 0:
@@ -164,8 +91,11 @@ def animate(
     kinds = np.asarray(data.kinds)
     fluid = kinds == 0
     if field == "pressure":
+        values = data.pressure if data.pressure_smoothed is None else data.pressure_smoothed
+        label = "pressure (smoothed) [Pa]"
+    elif field == "pressure-raw":
         values = data.pressure
-        label = "pressure λ [Pa]"
+        label = "pressure λ (raw multipliers) [Pa]"
     elif field == "density":
         values = data.density
         label = "density [kg/m³]"
@@ -181,14 +111,14 @@ def animate(
     norm = Normalize(vmin=vmin, vmax=vmax if vmax > vmin else vmin + 1.0)
 
     pos = data.positions
-    x0, x1, y0, y1 = _bounds(list(pos))
+    x0, x1, y0, y1 = bounds(list(pos))
     params = data.parameters
     dx = float(params.get("dx", params.get("spacing", (x1 - x0) / 100.0)))
     width_in = 6.0
     height_in = max(2.0, width_in * (y1 - y0) / max(x1 - x0, 1e-12) + 0.6)
     fig = Figure(figsize=(width_in + 1.2, height_in), layout="constrained")
     ax = fig.add_subplot()
-    size = _marker_size(width_in, x1 - x0, dx)
+    size = marker_size(width_in, x1 - x0, dx)
     ax.scatter(pos[0, ~fluid, 0], pos[0, ~fluid, 1], s=size, c="0.6", marker="s", linewidths=0)
     sc = ax.scatter(
         pos[0, fluid, 0],

@@ -176,7 +176,7 @@ def wave_energy(
 
 @functools.lru_cache(maxsize=1)
 def _reference_table() -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-    resource = resources.files(__package__ or "hpm_rs").joinpath("data").joinpath(REFERENCE_FILE)
+    resource = resources.files("hpm_rs").joinpath("data").joinpath(REFERENCE_FILE)
     text = resource.read_text(encoding="utf-8")
     # '#' comment lines, then a line naming the columns, then numbers.
     lines = [ln.strip() for ln in text.splitlines()]

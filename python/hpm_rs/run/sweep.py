@@ -28,7 +28,11 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from . import runner
+from tqdm import tqdm
+
+from .. import scenes
+from ..util import atomic_write, describe, error
+from .runner import run
 
 __all__ = ["SweepError", "configurations", "parse_grid", "resolve", "run_one", "sweep"]
 
@@ -73,26 +77,18 @@ def parse_grid(items: Sequence[str]) -> list[tuple[str, list[str]]]:
     return grid
 
 
-def resolve(scene: str) -> tuple[runner.SceneSpec, dict[str, Any]]:
+def resolve(scene: str) -> tuple[scenes.SceneSpec, dict[str, Any]]:
     """The scene (a built-in name or a scene file) and its full default parameters."""
-    from . import catalog, cli
-
-    catalog.load()
-    spec = runner.SCENE_SPECS.get(scene)
-    if spec is not None and not getattr(spec, "hidden", False):
-        args = cli.build_parser().parse_args(["run", scene])
-        return spec, cli.run_parameters(spec, args, Path("."))
+    spec = scenes.SCENES.get(scene)
+    if spec is not None:
+        return spec, {**spec.defaults(), "out": "."}
     path = Path(scene)
     if not (scene.endswith(".toml") or path.is_file()):
-        known = ", ".join(
-            sorted(k for k, s in runner.SCENE_SPECS.items() if not getattr(s, "hidden", False))
-        )
+        known = ", ".join(sorted(scenes.SCENES))
         raise SweepError(f"unknown scene {scene!r} (a scene file or one of: {known})")
-    from .scenefile import SceneFileError, load_scene
-
     try:
-        loaded = load_scene(path)
-    except SceneFileError as exc:
+        loaded = scenes.load_scene(path)
+    except scenes.SceneFileError as exc:
         raise SweepError(str(exc)) from None
     return loaded.spec, loaded.params
 
@@ -159,12 +155,11 @@ def _config_name(k: int, overrides: dict[str, Any]) -> str:
 def run_one(scene_name: str, params: dict[str, Any], out: str) -> dict[str, Any]:
     """Runs one configuration (in a worker process) exactly as ``hpm-rs run`` does and
     returns its row of ``sweep.csv`` (without the configuration's parameters)."""
-    from . import catalog
-
-    catalog.load()
-    spec = runner.SCENE_SPECS[scene_name]
+    spec = scenes.get(scene_name)
+    if spec is None:
+        raise SweepError(f"unknown scene {scene_name!r}")
     started = time.perf_counter()
-    code = runner.run(
+    code = run(
         spec,
         params,
         Path(out),
@@ -176,7 +171,7 @@ def run_one(scene_name: str, params: dict[str, Any], out: str) -> dict[str, Any]
     try:
         summary = json.loads((Path(out) / "summary.json").read_text(encoding="utf-8"))
     except (OSError, ValueError) as exc:
-        summary = {"error": f"no summary: {runner.describe(exc)}"}
+        summary = {"error": f"no summary: {describe(exc)}"}
     return {
         "exit_code": code,
         "wall_time_s": wall,
@@ -209,7 +204,7 @@ def _client(scheduler: str | None, workers: int, connect_timeout: float) -> Any:
     except (OSError, TimeoutError, ValueError) as exc:
         raise SweepError(
             f"the Dask scheduler at {scheduler} did not answer within {connect_timeout:g} s "
-            f"({runner.describe(exc)})"
+            f"({describe(exc)})"
         ) from None
 
 
@@ -236,7 +231,7 @@ def sweep(
         probe.write_text("")
         probe.unlink()
     except OSError as exc:
-        raise SweepError(f"cannot write to the output folder {root}: {runner.describe(exc)}")
+        raise SweepError(f"cannot write to the output folder {root}: {describe(exc)}")
     jobs = []
     for k, overrides in enumerate(configs):
         name = _config_name(k, overrides)
@@ -255,21 +250,14 @@ def sweep(
         }
         from distributed import as_completed
 
-        bar = None
-        if not quiet:
-            try:
-                from tqdm import tqdm
-
-                bar = tqdm(total=len(futures), unit="run", desc="sweep", dynamic_ncols=True)
-            except ImportError:
-                bar = None
+        bar = None if quiet else tqdm(total=len(futures), unit="run", desc="sweep")
         results: dict[int, dict[str, Any]] = {}
         for fut in as_completed(futures):
             k, name, ov = futures[fut]
             try:
                 row = fut.result()
             except Exception as exc:  # noqa: BLE001  (a worker died or the task raised)
-                row = {"exit_code": 2, "error": runner.describe(exc)}
+                row = {"exit_code": 2, "error": describe(exc)}
             results[k] = {"config": name, **ov, **row}
             if bar is not None:
                 bar.update(1)
@@ -291,12 +279,12 @@ def sweep(
     w.writeheader()
     for r in rows:
         w.writerow({c: _cell(r.get(c)) for c in columns})
-    runner._atomic_write(root / "sweep.csv", lambda fh: fh.write(buf.getvalue().encode()))
+    atomic_write(root / "sweep.csv", lambda fh: fh.write(buf.getvalue().encode()))
     failed = sum(1 for r in rows if r.get("exit_code") != 0)
     if not quiet:
         print(f"hpm-rs: {len(rows)} runs in {total:.1f} s → {root / 'sweep.csv'}")
     if failed:
-        runner.error(f"{failed} of {len(rows)} configurations failed (see {root / 'sweep.csv'})")
+        error(f"{failed} of {len(rows)} configurations failed (see {root / 'sweep.csv'})")
         return 2
     return 0
 

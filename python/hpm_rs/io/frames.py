@@ -1,8 +1,9 @@
 """Particle frames for the tools users already have, and :func:`load` to read them back.
 
 A run with ``--output-every S`` (``frames_every`` in the parameters) writes a frame every
-``S`` simulated seconds, each holding per particle its position, velocity, pressure λ,
-density and kind (0 fluid, 1 wall):
+``S`` simulated seconds, each holding per particle its position, velocity, the raw
+pressure λ (the multipliers, exact but speckled) and its smoothed field ``pressure_smoothed``, density and kind (0 fluid,
+1 wall):
 
 * **VTK** (``"vtk"``): ``frames/frame_<step>.vtu`` (VTK XML unstructured grids of vertex
   cells, through meshio) and ``frames.pvd``, the time series that ParaView opens directly
@@ -20,7 +21,7 @@ Layout of ``run.h5``::
     /            attrs: scene, version, dim, parameters (JSON), summary (JSON), complete
     /particles   kinds (N,), masses (N,)
     /frames      time (F,), step (F,), positions (F, N, dim), velocities (F, N, dim),
-                 pressure (F, N), density (F, N)
+                 pressure (F, N), pressure_smoothed (F, N), density (F, N)
     /diagnostics one array per diagnostic, one entry per step
     /timeseries  one array per column of timeseries.csv
 """
@@ -42,32 +43,18 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ..options import FRAME_FORMATS as FORMATS
+from ..options import parse_formats
+from ..util import jsonable
+
 __all__ = ["FORMATS", "FrameWriter", "RunData", "load", "parse_formats"]
 
-FORMATS = ("vtk", "hdf5")
-"""The frame formats: ``"vtk"`` (``.vtu`` + ``.pvd``) and ``"hdf5"`` (``run.h5``)."""
 
 PVD = "frames.pvd"
 FRAMES_DIR = "frames"
 H5 = "run.h5"
 H5_PART = ".run.h5.part"
 _FRAME_RE = re.compile(r"^frame_(\d+)\.vtu$")
-
-
-def parse_formats(text: str | Sequence[str]) -> list[str]:
-    """``"vtk,hdf5"`` (or a list) → the list of formats; raises ``ValueError`` on an
-    unknown one. ``"none"`` or an empty string gives ``[]``."""
-    items = text.split(",") if isinstance(text, str) else list(text)
-    out: list[str] = []
-    for raw in items:
-        name = str(raw).strip().lower()
-        if name in ("", "none"):
-            continue
-        if name not in FORMATS:
-            raise ValueError(f"unknown frame format {raw!r} (choose from {', '.join(FORMATS)})")
-        if name not in out:
-            out.append(name)
-    return out
 
 
 def _tmp(path: Path) -> Path:
@@ -100,6 +87,7 @@ def _write_vtu(path: Path, frame: dict[str, NDArray[Any]]) -> None:
         point_data={
             "velocity": _padded(np.asarray(frame["velocities"], dtype=np.float64)),
             "pressure": np.asarray(frame["pressure"], dtype=np.float64),
+            "pressure_smoothed": np.asarray(frame["pressure_smoothed"], dtype=np.float64),
             "density": np.asarray(frame["density"], dtype=np.float64),
             "kind": np.asarray(frame["kinds"], dtype=np.int32),
         },
@@ -140,12 +128,18 @@ def _read_pvd(path: Path) -> list[tuple[float, str]]:
 
 
 def _frame(sim: Any) -> dict[str, Any]:
+    pressure = np.asarray(sim.pressure, dtype=np.float64)
     return {
         "time": float(sim.time),
         "step": int(sim.step_count),
         "positions": np.asarray(sim.positions, dtype=np.float64),
         "velocities": np.asarray(sim.velocities, dtype=np.float64),
-        "pressure": np.asarray(sim.pressure, dtype=np.float64),
+        "pressure": pressure,
+        # The field to look at (hpm_rs.Simulation.pressure_smoothed); a system without one
+        # (the solids' multipliers) writes its raw multipliers in both.
+        "pressure_smoothed": np.asarray(
+            getattr(sim, "pressure_smoothed", pressure), dtype=np.float64
+        ),
         "density": np.asarray(sim.density, dtype=np.float64),
         "kinds": np.asarray(sim.kinds),
         "masses": np.asarray(sim.masses, dtype=np.float64),
@@ -253,7 +247,7 @@ class FrameWriter:
                         dtype="f8",
                         chunks=(1, n, dim),
                     )
-                for key in ("pressure", "density"):
+                for key in ("pressure", "pressure_smoothed", "density"):
                     g.create_dataset(
                         key, shape=(0, n), maxshape=(None, n), dtype="f8", chunks=(1, n)
                     )
@@ -263,7 +257,7 @@ class FrameWriter:
                 g[key].resize(k + 1, axis=0)
             g["time"][k] = frame["time"]
             g["step"][k] = frame["step"]
-            for key in ("positions", "velocities", "pressure", "density"):
+            for key in ("positions", "velocities", "pressure", "pressure_smoothed", "density"):
                 g[key][k] = frame[key]
 
     # -- both -------------------------------------------------------------------------
@@ -293,8 +287,6 @@ class FrameWriter:
             written.append(PVD)
         if "hdf5" in self.formats and self.h5_part.is_file():
             import h5py
-
-            from .runner import jsonable
 
             with h5py.File(self.h5_part, "a") as f:
                 for group, data in (
@@ -328,8 +320,9 @@ def _columns(rows: list[dict[str, float]]) -> dict[str, NDArray[np.float64]]:
 @dataclass
 class RunData:
     """A run read back by :func:`load`. Per-frame arrays have the frame as first axis:
-    ``positions`` and ``velocities`` ``(F, N, dim)``, ``pressure`` and ``density``
-    ``(F, N)``; ``time`` and ``step`` ``(F,)``; ``kinds`` ``(N,)`` (0 fluid, 1 wall).
+    ``positions`` and ``velocities`` ``(F, N, dim)``, ``pressure`` (the raw multipliers λ,
+    speckled by the force-free mode), ``pressure_smoothed`` (their kernel average, the field
+    to look at; ``docs/method.md``) and ``density`` ``(F, N)``; ``time`` and ``step`` ``(F,)``; ``kinds`` ``(N,)`` (0 fluid, 1 wall).
     ``diagnostics`` (one entry per step) and ``timeseries`` (one per sample) are dicts of
     1-D arrays; ``parameters`` and ``summary`` the run's JSON; ``complete`` whether the run
     reached its end time (``None`` when read from VTK, which does not record it)."""
@@ -341,6 +334,7 @@ class RunData:
     pressure: NDArray[np.float64]
     density: NDArray[np.float64]
     kinds: NDArray[np.int8]
+    pressure_smoothed: NDArray[np.float64] | None = None
     masses: NDArray[np.float64] | None = None
     diagnostics: dict[str, NDArray[np.float64]] = field(default_factory=dict)
     timeseries: dict[str, NDArray[np.float64]] = field(default_factory=dict)
@@ -401,6 +395,7 @@ def _load_h5(path: Path) -> RunData:
             positions=np.asarray(g["positions"]),
             velocities=np.asarray(g["velocities"]),
             pressure=np.asarray(g["pressure"]),
+            pressure_smoothed=np.asarray(g["pressure_smoothed"]),
             density=np.asarray(g["density"]),
             kinds=np.asarray(f["particles/kinds"]),
             masses=np.asarray(f["particles/masses"]),
@@ -442,6 +437,7 @@ def _load_pvd(path: Path) -> RunData:
         positions=np.stack([m.points[:, :dim] for m in frames]),
         velocities=np.stack([m.point_data["velocity"][:, :dim] for m in frames]),
         pressure=np.stack([m.point_data["pressure"] for m in frames]),
+        pressure_smoothed=np.stack([m.point_data["pressure_smoothed"] for m in frames]),
         density=np.stack([m.point_data["density"] for m in frames]),
         kinds=np.asarray(frames[0].point_data["kind"]).astype(np.int8),
         parameters=params,

@@ -23,15 +23,25 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from . import runner, scenes
-from .standing_wave_scene import (
-    FluidSceneSpec,
-    add_fluid_arguments,
-    fluid_parameters,
-    solve_options,
-)
+from .. import _core, geometry, options
+from ..options import FluidOptions
+from .base import draw
+from .base import series as _series
+from .drawing import particle_panels
+from .fluid import GRAVITY, FluidSceneSpec, fluid_options, particle_simulation
 
-__all__ = ["DamBreak", "front_comparison", "martin_moyce"]
+__all__ = [
+    "DEFAULTS",
+    "DamBreak",
+    "dam_break_particles",
+    "dam_break_simulation",
+    "front_comparison",
+    "martin_moyce",
+]
+
+DEFAULTS: dict[str, Any] = {"free_surface": "unilateral"}
+"""The dam break's own defaults of :class:`~hpm_rs.options.FluidOptions`: the unilateral
+free surface (density at most the rest density, pressure non-negative)."""
 
 SNAPSHOT_T = (0.0, 1.0, 2.0, 3.0)
 """Dimensionless times T = t√(2g/a) of the particle snapshots."""
@@ -89,9 +99,87 @@ def front_comparison(
     return out
 
 
+def dam_break_particles(
+    dim: int = 2,
+    width: float = 0.2,
+    spacing: float = 0.01,
+    *,
+    height_ratio: float = 2.0,
+    tank_ratio: float = 4.0,
+    wall_ratio: float = 3.0,
+    depth: float | None = None,
+    wall_layers: int = 3,
+    density: float = 1000.0,
+) -> tuple[geometry.ParticleSet, geometry.ParticleSet]:
+    """The fluid column and the tank walls of the dam break (Martin & Moyce 1952).
+
+    A water column of width ``a = width`` and height ``height_ratio·a`` stands against the
+    left wall (``0 ≤ x ≤ a``, ``0 ≤ y ≤ 2a``) of a tank ``tank_ratio·a`` long whose walls
+    rise to ``wall_ratio·a`` (open at the top); in 3D the column and the tank are ``depth``
+    deep along z (walls on both sides; ``a`` by default). Returns ``(fluid, walls)``."""
+    if dim not in (2, 3):
+        raise ValueError(f"dim must be 2 or 3, got {dim}")
+    if not (math.isfinite(width) and width > 0.0):
+        raise ValueError(f"the column width must be positive, got {width}")
+    a = width
+    if wall_ratio < height_ratio:
+        raise ValueError("the tank walls must be at least as high as the column")
+    if tank_ratio <= 1.0:
+        raise ValueError("the tank must be longer than the column is wide")
+    col_hi = [a, height_ratio * a]
+    tank_hi = [tank_ratio * a, wall_ratio * a]
+    if dim == 3:
+        b = a if depth is None else depth
+        col_hi.append(b)
+        tank_hi.append(b)
+    lo = [0.0] * dim
+    fluid = geometry.block(lo, col_hi, spacing, density=density)
+    walls = geometry.wall_box(lo, tank_hi, spacing, wall_layers, density=density, open_top=True)
+    return fluid, walls
+
+
+def dam_break_simulation(
+    dim: int = 2,
+    width: float = 0.2,
+    spacing: float = 0.01,
+    dt: float = 1e-3,
+    *,
+    depth: float | None = None,
+    density: float = 1000.0,
+    tank_ratio: float = 4.0,
+    wall_ratio: float = 3.0,
+    threads: int = 0,
+    options: FluidOptions | None = None,
+    **option_overrides: Any,
+) -> _core.Simulation:
+    """The dam break of :func:`dam_break_particles` (``ceil(support)`` wall layers) under
+    gravity ``−9.81 ŷ``. The fluid options are the scene's :data:`DEFAULTS` (the unilateral
+    free surface) unless ``options`` or keyword arguments named like its fields say
+    otherwise."""
+    opts = fluid_options(options if options is not None else FluidOptions(**DEFAULTS), {})
+    opts = fluid_options(opts, option_overrides)
+    fluid, walls = dam_break_particles(
+        dim,
+        width,
+        spacing,
+        tank_ratio=tank_ratio,
+        wall_ratio=wall_ratio,
+        depth=depth,
+        wall_layers=math.ceil(opts.support),
+        density=density,
+    )
+    return particle_simulation(
+        geometry.ParticleSet.concat([fluid, walls]),
+        dt=dt,
+        spacing=spacing,
+        threads=threads,
+        options=opts,
+    )
+
+
 def _timescale(params: dict[str, Any]) -> float:
     """√(2g/a): multiplies t to give T."""
-    return math.sqrt(2.0 * scenes.GRAVITY / float(params["a"]))
+    return math.sqrt(2.0 * GRAVITY / float(params["a"]))
 
 
 class DamBreak(FluidSceneSpec):
@@ -106,6 +194,7 @@ class DamBreak(FluidSceneSpec):
     default_t_end = 0.3
     default_output_every = 0.005
     default_frames_every = 0.01
+    fluid_defaults = DEFAULTS
 
     def add_arguments(self, parser: argparse.ArgumentParser) -> None:
         parser.add_argument("--dim", type=int, choices=(2, 3), default=2, help="dimension (2)")
@@ -122,7 +211,7 @@ class DamBreak(FluidSceneSpec):
         parser.add_argument(
             "--depth", type=float, default=None, help="3D: column and tank depth, m (a)"
         )
-        add_fluid_arguments(parser, {"free_surface": "unilateral"})
+        self.add_fluid_arguments(parser)
 
     def parameters(self, args: argparse.Namespace) -> dict[str, Any]:
         return {
@@ -132,28 +221,21 @@ class DamBreak(FluidSceneSpec):
             "tank_ratio": args.tank_ratio,
             "wall_ratio": args.wall_ratio,
             "depth": args.depth,
-            **fluid_parameters(args),
+            **options.to_params(options.from_namespace(FluidOptions, args)),
         }
 
     def build(self, params: dict[str, Any]) -> Any:
         p = params
-        return scenes.dam_break_simulation(
+        return dam_break_simulation(
             dim=p["dim"],
             width=p["a"],
             spacing=p["dx"],
             dt=p["dt"],
-            free_surface=p["free_surface"],
-            kernel=p["kernel"],
-            support=p["support"],
-            linear_solver=p["solver"],
-            integrator=p["integrator"],
-            ordering=p.get("ordering", "nested-dissection"),
-            tolerance=p["tolerance"],
-            threads=p.get("threads", 0),
             depth=p.get("depth"),
             tank_ratio=p["tank_ratio"],
             wall_ratio=p["wall_ratio"],
-            **solve_options(p),
+            threads=p.get("threads", 0),
+            options=self.fluid(p),
         )
 
     def columns(self, sim: Any, params: dict[str, Any]) -> list[str]:
@@ -229,27 +311,14 @@ class DamBreak(FluidSceneSpec):
         snapshots: list[dict[str, Any]],
         summary: dict[str, Any],
     ) -> list[str]:
-        from . import plotting
-
-        written: list[str] = []
-        for name, fn in (
-            ("front.png", lambda p: _plot_front(p, params, rows)),
-            ("height.png", lambda p: _plot_height(p, params, rows)),
-            ("snapshots.png", lambda p: plotting.particle_panels(p, snapshots, params)),
-        ):
-            try:
-                if fn(out / name):
-                    written.append(name)
-            except (ValueError, RuntimeError, OSError) as exc:
-                runner.error(f"could not draw {name}: {runner.describe(exc)}")
-        return written
-
-
-runner.register(DamBreak())
-
-
-def _series(rows: list[dict[str, float]], key: str) -> NDArray[np.float64]:
-    return np.array([r.get(key, math.nan) for r in rows], dtype=np.float64)
+        return draw(
+            out,
+            [
+                ("front.png", lambda p: _plot_front(p, params, rows)),
+                ("height.png", lambda p: _plot_height(p, params, rows)),
+                ("snapshots.png", lambda p: particle_panels(p, snapshots, params)),
+            ],
+        )
 
 
 def _plot_front(path: Path, params: dict[str, Any], rows: list[dict[str, float]]) -> bool:

@@ -21,7 +21,6 @@ Four measurements, written to ``stress.json`` and a short ``stress.txt`` report:
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import time
@@ -30,7 +29,9 @@ from typing import Any
 
 import numpy as np
 
-from . import _core, runner
+from .. import _core
+from ..scenes import SceneSpec
+from ..util import describe, jsonable
 
 __all__ = ["dt_limit", "energy_drift", "energy_scale", "reversibility", "stress"]
 
@@ -59,7 +60,7 @@ def _distance(a: np.ndarray, b: np.ndarray, periods: np.ndarray) -> np.ndarray:
     return np.linalg.norm(d, axis=1)
 
 
-def energy_scale(spec: runner.SceneSpec, sim: Any, params: dict[str, Any]) -> float:
+def energy_scale(spec: SceneSpec, sim: Any, params: dict[str, Any]) -> float:
     """The energy the drift is measured against: the scene's own scale if it defines one
     (:meth:`SceneSpec.energy_scale`), else the initial kinetic (or strain, or total)
     energy."""
@@ -74,7 +75,7 @@ def energy_scale(spec: runner.SceneSpec, sim: Any, params: dict[str, Any]) -> fl
     return 1.0
 
 
-def reversibility(spec: runner.SceneSpec, params: dict[str, Any], steps: int) -> dict[str, Any]:
+def reversibility(spec: SceneSpec, params: dict[str, Any], steps: int) -> dict[str, Any]:
     """Forward ``steps``, momenta reversed, ``steps`` back: the return error in spacings."""
     sim = spec.build(params)
     q0 = np.array(sim.positions, dtype=np.float64, copy=True)
@@ -102,7 +103,7 @@ def _mobile(sim: Any) -> np.ndarray:
     return np.asarray(kinds) == 0
 
 
-def energy_drift(spec: runner.SceneSpec, params: dict[str, Any], t_end: float) -> dict[str, Any]:
+def energy_drift(spec: SceneSpec, params: dict[str, Any], t_end: float) -> dict[str, Any]:
     """A long run: energy slope and spread relative to the energy scale, residuals, Newton."""
     sim = spec.build(params)
     scale = energy_scale(spec, sim, params)
@@ -133,7 +134,7 @@ def energy_drift(spec: runner.SceneSpec, params: dict[str, Any], t_end: float) -
 
 
 def _probe(
-    spec: runner.SceneSpec,
+    spec: SceneSpec,
     params: dict[str, Any],
     dt: float,
     t_probe: float,
@@ -146,7 +147,7 @@ def _probe(
         e0 = float(sim.last_diagnostics()["e_total"])
         sim.step(max(1, round(t_probe / dt)))
     except (_core.SimulationError, ValueError) as exc:
-        return False, runner.describe(exc)
+        return False, describe(exc)
     e = np.asarray(sim.diagnostics()["e_total"], dtype=np.float64)
     err = float(np.max(np.abs(e - e0))) / scale
     if not math.isfinite(err) or err > energy_threshold:
@@ -155,7 +156,7 @@ def _probe(
 
 
 def dt_limit(
-    spec: runner.SceneSpec,
+    spec: SceneSpec,
     params: dict[str, Any],
     t_probe: float,
     *,
@@ -210,7 +211,7 @@ def dt_limit(
 
 
 def stress(
-    spec: runner.SceneSpec,
+    spec: SceneSpec,
     params: dict[str, Any],
     out: Path,
     *,
@@ -232,7 +233,7 @@ def stress(
     if "dt" not in skip:
         result["dt_limit"] = dt_limit(spec, params, probe_t, energy_threshold=energy_threshold)
     result["wall_time_s"] = time.perf_counter() - t0
-    text = json.dumps(runner.jsonable(result), indent=2, allow_nan=False) + "\n"
+    text = json.dumps(jsonable(result), indent=2, allow_nan=False) + "\n"
     (out / "stress.json").write_text(text, encoding="utf-8")
     (out / "stress.txt").write_text(report(result), encoding="utf-8")
     return result
@@ -275,29 +276,3 @@ def report(result: dict[str, Any]) -> str:
             )
     lines.append(f"  wall time {result['wall_time_s']:.1f} s")
     return "\n".join(lines) + "\n"
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """The battery's own flags."""
-    parser.add_argument(
-        "--reverse-steps", type=int, default=1000, help="steps forward and back (1000)"
-    )
-    parser.add_argument(
-        "--long-t", type=float, default=10.0, help="simulated time of the drift run, s (10)"
-    )
-    parser.add_argument(
-        "--probe-t", type=float, default=0.5, help="simulated time of each dt probe, s (0.5)"
-    )
-    parser.add_argument(
-        "--energy-threshold",
-        type=float,
-        default=0.1,
-        help="energy error (of the scale) that counts as unstable in a probe (0.1)",
-    )
-    parser.add_argument(
-        "--skip",
-        action="append",
-        default=[],
-        choices=("reversibility", "energy", "dt"),
-        help="leave out a part of the battery (repeatable)",
-    )

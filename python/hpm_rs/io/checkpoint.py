@@ -1,0 +1,106 @@
+"""The run folder's ``checkpoint.npz``: the simulation's state, the run's parameters, its
+per-step history and its snapshots, written atomically (temporary file, fsync, rename) and
+read back without pickles."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .. import _core
+from ..util import atomic_write, describe, jsonable
+
+__all__ = [
+    "CHECKPOINT",
+    "FORMAT_VERSION",
+    "load_checkpoint",
+    "state_arrays",
+    "state_of",
+    "write_checkpoint",
+    "write_npz",
+]
+
+CHECKPOINT = "checkpoint.npz"
+"""File name of the checkpoint in a run folder."""
+
+FORMAT_VERSION = 1
+"""Layout of the ``.npz`` file (the state inside carries the core's own format number)."""
+
+
+def state_arrays(sim: Any) -> dict[str, NDArray[Any]]:
+    """``sim.state()`` as arrays named ``state.KEY``, for an ``.npz`` file."""
+    return {f"state.{key}": np.asarray(value) for key, value in dict(sim.state()).items()}
+
+
+def state_of(arrays: Any) -> dict[str, Any]:
+    """The state kept by :func:`state_arrays` in ``arrays`` (a dict or an open ``.npz``),
+    for ``sim.load_state``."""
+    return {k[6:]: arrays[k] for k in arrays if k.startswith("state.")}
+
+
+def write_npz(path: Path, **arrays: Any) -> None:
+    """``np.savez`` to ``path`` atomically."""
+    atomic_write(Path(path), lambda fh: np.savez(fh, **arrays))
+
+
+def write_checkpoint(
+    path: Path,
+    scene: str,
+    params: dict[str, Any],
+    sim: Any,
+    history: dict[str, NDArray[np.float64]],
+    snapshots: list[dict[str, Any]],
+) -> None:
+    """Writes ``sim``'s state, the run's parameters, its per-step history and its
+    snapshots to ``path`` atomically."""
+    arrays: dict[str, Any] = state_arrays(sim)
+    for key, value in history.items():
+        arrays[f"history.{key}"] = np.asarray(value, dtype=np.float64)
+    for k, snap in enumerate(snapshots):
+        for key, value in snap.items():
+            arrays[f"snapshot.{k}.{key}"] = np.asarray(value)
+    meta = {
+        "format": FORMAT_VERSION,
+        "version": _core.__version__,
+        "scene": scene,
+        "parameters": params,
+        "snapshots": len(snapshots),
+        "step": int(sim.step_count),
+        "time": float(sim.time),
+    }
+    arrays["meta"] = np.array(json.dumps(jsonable(meta)))
+    write_npz(path, **arrays)
+
+
+def load_checkpoint(path: Path) -> dict[str, Any]:
+    """Reads a checkpoint: ``meta`` (dict), ``state``, ``history`` (dicts of arrays) and
+    ``snapshots`` (a list of dicts). Raises ``ValueError`` if it cannot be read."""
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            data = {k: z[k] for k in z.files}
+    except (OSError, ValueError, EOFError) as exc:
+        raise ValueError(f"cannot read the checkpoint {path}: {describe(exc)}") from exc
+    if "meta" not in data:
+        raise ValueError(f"{path} is not an hpm-rs checkpoint (no 'meta' entry)")
+    try:
+        meta = json.loads(str(data["meta"]))
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{path}: unreadable metadata: {exc}") from exc
+    if not isinstance(meta, dict) or meta.get("format") != FORMAT_VERSION:
+        raise ValueError(f"{path}: unsupported checkpoint format {meta!r:.80}")
+    state = state_of(data)
+    history = {k[8:]: v for k, v in data.items() if k.startswith("history.")}
+    snapshots: list[dict[str, Any]] = []
+    for k in range(int(meta.get("snapshots", 0))):
+        prefix = f"snapshot.{k}."
+        snap: dict[str, Any] = {}
+        for key, value in data.items():
+            if key.startswith(prefix):
+                name = key[len(prefix) :]
+                snap[name] = float(value) if value.ndim == 0 else value
+        snapshots.append(snap)
+    return {"meta": meta, "state": state, "history": history, "snapshots": snapshots}

@@ -1,0 +1,308 @@
+"""One place for every option a run shares, and its default.
+
+* :class:`FluidOptions` — the fluid Lagrangian (free surface, kernel, support, core
+  repulsion) and the constraint solver (linear solver, ordering, integrator, Newton
+  tolerance and the Cholesky factor's cost settings, the Verlet skin). The solver's
+  defaults are the core's own (``hpm_rs._core.solver_defaults()``); the physics defaults
+  are those of :class:`hpm_rs.Simulation`.
+* :class:`RunOptions` — what the run loop needs: time step, end time, sampling, threads,
+  checkpoints and particle frames.
+
+Each field carries its help text and choices, and the command-line flags are generated from
+the fields (:func:`add_arguments`), so a default is written once. A scene that wants
+another default (the dam break's unilateral surface) passes it as an override. Parameters
+travel as plain JSON-able dicts (run folders, checkpoints, scene files); :func:`from_params`
+turns such a dict back into checked options.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields
+from typing import Any, TypeVar
+
+from . import _core
+
+__all__ = [
+    "FRAME_FORMATS",
+    "FREE_SURFACES",
+    "KERNELS",
+    "SOLVE_PRECISIONS",
+    "FluidOptions",
+    "RunOptions",
+    "add_arguments",
+    "from_namespace",
+    "from_params",
+    "parse_formats",
+    "to_params",
+]
+
+_CORE = _core.solver_defaults()
+
+FREE_SURFACES = ("reference", "unilateral", "reference-unilateral")
+KERNELS = ("wendland_c2", "wendland_c4", "quintic")
+SOLVE_PRECISIONS = ("double", "single", "single-factor")
+"""Values of ``solve_precision``: the precision of the Cholesky solves, and of the
+factorisation too for ``single-factor``."""
+FRAME_FORMATS = ("vtk", "hdf5")
+
+
+def _precision(defaults: Mapping[str, Any]) -> str:
+    if not defaults["single_precision_solves"]:
+        return "double"
+    return "single-factor" if defaults["single_precision_factor"] else "single"
+
+
+def _opt(default: Any, help: str, *, choices: tuple[Any, ...] | None = None, **extra: Any) -> Any:
+    """A dataclass field with its command-line help and choices."""
+    return field(default=default, metadata={"help": help, "choices": choices, **extra})
+
+
+@dataclass(frozen=True)
+class FluidOptions:
+    """The fluid Lagrangian and its constraint solver (every fluid scene's shared flags)."""
+
+    free_surface: str = _opt("reference", "free-surface treatment", choices=FREE_SURFACES)
+    kernel: str = _opt("wendland_c2", "smoothing kernel", choices=KERNELS)
+    support: float = _opt(2.5, "kernel support radius in spacings")
+    core_radius: float = _opt(
+        0.0, "radius of the short-range repulsion against particle pairing, in spacings (0: off)"
+    )
+    core_pressure: float = _opt(0.0, "pressure scale of the short-range repulsion, Pa (0: off)")
+    core_shape: str = _opt(
+        "cusp",
+        "profile of the short-range repulsion: (1 − r/r_c)⁴, a cone at r = 0, or "
+        "(1 − r²/r_c²)⁴, smooth there",
+        choices=("cusp", "smooth"),
+    )
+    linear_solver: str = _opt(
+        _CORE["linear_solver"], "linear solver", choices=("cholesky", "cg"), aliases=("--solver",)
+    )
+    ordering: str = _opt(
+        _CORE["ordering"],
+        "fill-reducing ordering of the Cholesky factor",
+        choices=("nested-dissection", "amd"),
+    )
+    integrator: str = _opt(
+        _CORE["integrator"],
+        "RATTLE (2nd order) or its Yoshida triple-jump composition (4th order)",
+        choices=("rattle", "yoshida4"),
+    )
+    tolerance: float = _opt(_CORE["tolerance"], "Newton tolerance on max|g|/V")
+    symbolic_reuse: int = _opt(
+        _CORE["symbolic_reuse"],
+        "neighbour-list rebuilds across which the Cholesky pattern and symbolic analysis are kept",
+    )
+    solve_precision: str = _opt(
+        _precision(_CORE),
+        "precision of the Cholesky solver: 'double', 'single' (triangular solves in single "
+        "precision on a double factor) or 'single-factor' (the factorisation too, redone in "
+        "double where a pivot fails); residuals and tolerances stay double",
+        choices=SOLVE_PRECISIONS,
+    )
+    refactor_newton: int = _opt(
+        _CORE["refactor_newton"],
+        "keep the Cholesky factor until a step needs more Newton iterations than this "
+        "(0: refactorise after every step)",
+    )
+    skin: float = _opt(
+        0.3,
+        "Verlet skin of the neighbour lists, in support radii; a step may move a particle "
+        "at most half of it",
+    )
+
+    def __post_init__(self) -> None:
+        _check(self)
+        for name in ("support", "tolerance", "skin"):
+            if not getattr(self, name) > 0.0:
+                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
+        for name in ("core_radius", "core_pressure"):
+            if not getattr(self, name) >= 0.0:
+                raise ValueError(f"{name} must be non-negative, got {getattr(self, name)}")
+        for name in ("symbolic_reuse", "refactor_newton"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be a non-negative whole number")
+
+    def core_kwargs(self) -> dict[str, Any]:
+        """Keyword arguments of :class:`hpm_rs.Simulation`."""
+        kw = {f.name: getattr(self, f.name) for f in fields(self) if f.name != "solve_precision"}
+        kw["single_precision_solves"] = self.solve_precision != "double"
+        kw["single_precision_factor"] = self.solve_precision == "single-factor"
+        return kw
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    """The run loop's options (``hpm-rs run``, resume, sweeps, scene files' ``[run]``)."""
+
+    dt: float | None = _opt(None, "time step, s", type=float)
+    t_end: float = _opt(1.0, "simulated time, s")
+    output_every_s: float = _opt(
+        0.01, "sampling interval of the time series in simulated seconds", flag="--output-every-s"
+    )
+    threads: int = _opt(0, "worker threads, 0 = all")
+    checkpoint_every: int = _opt(
+        0, "also write checkpoint.npz every N steps (0: only when the run ends)", metavar="N"
+    )
+    frames_every: float = _opt(
+        0.0,
+        "write particle frames (VTK .vtu + frames.pvd, HDF5 run.h5) every S simulated seconds; "
+        "0: none",
+        flag="--output-every",
+        metavar="S",
+    )
+    frame_formats: tuple[str, ...] = _opt(
+        FRAME_FORMATS,
+        "frame formats, comma-separated: vtk, hdf5",
+        flag="--format",
+        metavar="LIST",
+        type=lambda text: parse_formats(text),
+    )
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "frame_formats", tuple(parse_formats(self.frame_formats)))
+        _check(self)
+        if self.dt is not None and not self.dt > 0.0:
+            raise ValueError(f"--dt must be positive, got {self.dt}")
+        if not self.output_every_s > 0.0:
+            raise ValueError(f"--output-every-s must be positive, got {self.output_every_s}")
+        if not self.t_end >= 0.0:
+            raise ValueError(f"--t-end must be non-negative, got {self.t_end}")
+        if not self.frames_every >= 0.0:
+            raise ValueError(f"--output-every must be non-negative, got {self.frames_every}")
+        if self.checkpoint_every < 0:
+            raise ValueError("--checkpoint-every must be non-negative")
+        if self.threads < 0:
+            raise ValueError(f"--threads must be 0 (all cores) or positive, got {self.threads}")
+
+
+def parse_formats(text: str | tuple[str, ...] | list[str]) -> list[str]:
+    """``"vtk,hdf5"`` (or a list) → the list of formats; raises ``ValueError`` on an
+    unknown one. ``"none"`` or an empty string gives ``[]``."""
+    items = text.split(",") if isinstance(text, str) else list(text)
+    out: list[str] = []
+    for raw in items:
+        name = str(raw).strip().lower()
+        if name in ("", "none"):
+            continue
+        if name not in FRAME_FORMATS:
+            raise ValueError(
+                f"unknown frame format {raw!r} (choose from {', '.join(FRAME_FORMATS)})"
+            )
+        if name not in out:
+            out.append(name)
+    return out
+
+
+T = TypeVar("T", FluidOptions, RunOptions)
+
+
+def _check(options: Any) -> None:
+    """Types and choices of every field (a scene file or a checkpoint may hold anything)."""
+    for f in fields(options):
+        value = getattr(options, f.name)
+        default = f.default
+        if value is None and default is None:
+            continue
+        if isinstance(default, bool) or isinstance(value, bool):
+            ok = isinstance(value, bool) and isinstance(default, bool)
+        elif isinstance(default, int):
+            ok = isinstance(value, int)
+        elif isinstance(default, float) or default is None:
+            ok = isinstance(value, (int, float))
+            if ok and not math.isfinite(value):
+                raise ValueError(f"{f.name} must be finite, got {value}")
+            if ok:
+                object.__setattr__(options, f.name, float(value))
+        elif isinstance(default, str):
+            ok = isinstance(value, str)
+        else:
+            ok = True
+        if not ok:
+            raise ValueError(f"{f.name} must be {_kind(default)}, got {value!r}")
+        choices = f.metadata.get("choices")
+        if choices is not None and value not in choices:
+            raise ValueError(
+                f"{f.name} must be one of {', '.join(map(repr, choices))}, got {value!r}"
+            )
+
+
+def _kind(default: Any) -> str:
+    if isinstance(default, int) and not isinstance(default, bool):
+        return "a whole number"
+    if isinstance(default, (float, type(None))):
+        return "a number"
+    return "a string"
+
+
+def flag(f: dataclasses.Field[Any]) -> str:
+    """The command-line flag of a field."""
+    return str(f.metadata.get("flag") or "--" + f.name.replace("_", "-"))
+
+
+def add_arguments(
+    parser: argparse.ArgumentParser | argparse._ArgumentGroup,
+    cls: type[FluidOptions | RunOptions],
+    overrides: Mapping[str, Any] | None = None,
+    *,
+    leave: tuple[str, ...] = (),
+) -> None:
+    """Adds a flag for every field of ``cls`` with its default (``overrides`` replace the
+    class's defaults). Flags named in ``leave`` default to ``None``: the scene fills them
+    (the standing wave's ``--preset``)."""
+    over = dict(overrides or {})
+    for f in fields(cls):
+        default = over.get(f.name, f.default)
+        shown = (
+            ",".join(default)
+            if isinstance(default, tuple)
+            else f"{default:g}"
+            if isinstance(default, float)
+            else str(default)
+        )
+        kind = f.metadata.get("type") or (type(f.default) if f.default is not None else float)
+        kw: dict[str, Any] = {
+            "dest": f.name,
+            "default": None if f.name in leave else default,
+            "help": f"{f.metadata['help']} ({shown})",
+        }
+        if f.metadata.get("choices") is not None:
+            kw["choices"] = f.metadata["choices"]
+        else:
+            kw["type"] = kind
+        if f.metadata.get("metavar"):
+            kw["metavar"] = f.metadata["metavar"]
+        parser.add_argument(flag(f), *f.metadata.get("aliases", ()), **kw)
+
+
+def from_namespace(cls: type[T], args: argparse.Namespace, **fill: Any) -> T:
+    """The options of ``cls`` from parsed flags; ``fill`` gives the values of flags left to
+    the scene (``None`` in ``args``)."""
+    values = {}
+    for f in fields(cls):
+        value = getattr(args, f.name, None)
+        values[f.name] = fill.get(f.name, f.default) if value is None else value
+    return cls(**values)
+
+
+def from_params(
+    cls: type[T], params: Mapping[str, Any], overrides: Mapping[str, Any] | None = None
+) -> T:
+    """The options of ``cls`` held in a parameter dict (missing keys take the defaults,
+    ``overrides`` first)."""
+    defaults = {f.name: f.default for f in fields(cls)}
+    defaults.update(overrides or {})
+    values = {name: params.get(name, default) for name, default in defaults.items()}
+    if cls is RunOptions and values.get("frame_formats") is None:
+        values["frame_formats"] = FRAME_FORMATS
+    return cls(**values)
+
+
+def to_params(options: FluidOptions | RunOptions) -> dict[str, Any]:
+    """The options as a JSON-able dict (tuples as lists)."""
+    return {
+        k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(options).items()
+    }

@@ -1,0 +1,169 @@
+"""Scene files into runs: :func:`load_scene` reads a TOML scene file (a built-in scene
+with its ``[parameters]``, or a custom scene, :mod:`.file`) into the scene and its full
+parameter dict; :func:`scene_toml` writes a built-in scene's defaults as a scene file
+(``hpm-rs scene NAME``), which runs bit for bit like ``hpm-rs run NAME``.
+
+Two forms share the ``[run]`` and ``[output]`` tables::
+
+    [scene]
+    builtin = "dam-break"
+    [parameters]          # the scene's own flags, with '_' for '-'
+    dx = 0.01
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from ..io.scenefile import (
+    Doc,
+    SceneFileError,
+    boolean,
+    common_tables,
+    integer,
+    known_keys,
+    number,
+    parse,
+    string,
+    table_of,
+    toml_value,
+)
+from ..util import describe
+from .base import SceneSpec
+from .file import CUSTOM_TABLES, custom_parameters
+from .registry import FILE_SCENE, SCENES
+
+__all__ = ["LoadedScene", "SceneFileError", "load_scene", "scene_toml"]
+
+
+def _builtin_params(doc: Doc, spec: SceneSpec, table: dict[str, Any]) -> dict[str, Any]:
+    """The scene's parameters: its flags' defaults overridden by ``[parameters]``, each
+    value checked against the flag's type and choices."""
+    parser = spec.parser(run=False)
+    actions = {a.dest: a for a in parser._actions if a.option_strings and a.dest != "help"}
+    ns = parser.parse_args([])
+    known_keys(doc, ("parameters",), table, list(actions))
+    for name, value in table.items():
+        key = ("parameters", name)
+        action = actions[name]
+        if isinstance(action, (argparse._StoreTrueAction, argparse._StoreFalseAction)):
+            converted: Any = boolean(doc, key, value)
+        elif action.type is float:
+            converted = number(doc, key, value)
+        elif action.type is int:
+            converted = integer(doc, key, value)
+        else:
+            converted = string(doc, key, value)
+        if action.choices is not None and converted not in action.choices:
+            allowed = ", ".join(repr(c) for c in action.choices)
+            raise doc.fail(key, f"must be one of {allowed}, got {converted!r}")
+        setattr(ns, name, converted)
+    try:
+        return spec.parameters(ns)
+    except (ValueError, TypeError) as exc:
+        raise doc.fail(("parameters",), describe(exc)) from None
+
+
+# ---- loading -----------------------------------------------------------------------------
+
+
+@dataclass
+class LoadedScene:
+    """A checked scene file: the scene to run, its full parameter dict, and the output
+    folder it names (``None``: the command line's default)."""
+
+    spec: SceneSpec
+    params: dict[str, Any]
+    out: str | None
+
+
+def load_scene(path: str | Path) -> LoadedScene:
+    """Reads and checks a scene file. Raises :class:`SceneFileError` (one line naming the
+    file, the line and the key) on malformed TOML, unknown keys, wrong types and values."""
+    p = Path(path)
+    doc, data = parse(p)
+    scene = table_of(doc, ("scene",), data.get("scene", {}))
+    builtin = scene.get("builtin")
+    if builtin is not None:
+        name = string(doc, ("scene", "builtin"), builtin)
+        spec = SCENES.get(name)
+        if spec is None:
+            known = ", ".join(sorted(SCENES))
+            raise doc.fail(("scene", "builtin"), f"unknown scene {name!r} (known: {known})")
+        known_keys(doc, (), data, ["scene", "parameters", "run", "output"])
+        known_keys(doc, ("scene",), scene, ["builtin", "name"])
+        params = _builtin_params(
+            doc, spec, table_of(doc, ("parameters",), data.get("parameters", {}))
+        )
+    else:
+        spec = FILE_SCENE
+        known_keys(doc, (), data, sorted(CUSTOM_TABLES))
+        params = custom_parameters(doc, data, p.parent)
+    if "name" in scene:
+        params_name = string(doc, ("scene", "name"), scene["name"])
+    else:
+        params_name = None
+    common = common_tables(doc, data, spec.run_defaults())
+    out = common.pop("out")
+    params = {**params, **common}
+    if params["dt"] is None:
+        params["dt"] = spec.step_for(params)
+    if params_name is not None and builtin is None:
+        params["name"] = params_name
+    return LoadedScene(spec, params, out)
+
+
+# ---- writing -----------------------------------------------------------------------------
+
+
+def scene_toml(name: str) -> str:
+    """The scene file of the built-in scene ``name`` with its default parameters (what
+    ``hpm-rs scene NAME`` prints). Running it gives the same result as ``hpm-rs run NAME``."""
+    spec = SCENES.get(name)
+    if spec is None:
+        raise ValueError(f"unknown scene {name!r}")
+    parser = spec.parser(run=False)
+    lines = [
+        f"# hpm-rs scene file: the built-in scene '{name}' with its default parameters.",
+        f"# {spec.description}",
+        "# Run it with `hpm-rs run FILE.toml`; see docs/scene-files.md for every key.",
+        "",
+        "[scene]",
+        f"builtin = {toml_value(name)}",
+        "",
+        "[parameters]",
+    ]
+    for action in parser._actions:
+        if action.dest in (argparse.SUPPRESS, "help") or not action.option_strings:
+            continue
+        help_text = " ".join(str(action.help or "").split())
+        if action.default is None:
+            lines.append(f"# {action.dest} =   # {help_text}")
+        else:
+            lines.append(f"{action.dest} = {toml_value(action.default)}   # {help_text}")
+    lines += [
+        "",
+        "[run]",
+        (
+            f"# dt = {toml_value(float(spec.default_dt))}   # time step, s; when left out, "
+            "0.3 dx / c for the spacing and material above"
+            if type(spec).step_for is not SceneSpec.step_for
+            else f"dt = {toml_value(float(spec.default_dt))}   # time step, s"
+        ),
+        f"t_end = {toml_value(float(spec.default_t_end))}   # simulated time, s",
+        f"sample_every = {toml_value(float(spec.default_output_every))}"
+        + "   # interval of timeseries.csv, s",
+        "threads = 0   # worker threads, 0 = all",
+        "checkpoint_every = 0   # also write checkpoint.npz every N steps (0: only at the end)",
+        "",
+        "[output]",
+        f'dir = "out/{name}"',
+        f"frames_every = {toml_value(float(spec.default_frames_every))}"
+        + "   # VTK/HDF5 particle frames every ... s (0: none)",
+        'formats = ["vtk", "hdf5"]',
+        "",
+    ]
+    return "\n".join(lines)

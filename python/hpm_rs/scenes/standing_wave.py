@@ -1,0 +1,538 @@
+"""The paper's standing wave (Suzuki & Koshizuka, §3(1)): builder and runnable scene.
+
+:func:`standing_wave_simulation` makes the simulation; ``hpm-rs run standing-wave`` samples
+the centre elevation (:mod:`hpm_rs.analysis.surface`) and the diagnostics, compares them
+with linear, second-order and fully nonlinear theory (:mod:`hpm_rs.analysis.theory`) and
+draws the paper's Figs. 2, 3 and 5: ``eta_centre.png``, ``snapshots.png``, ``energy.png``
+(:mod:`.standing_wave_plots`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import os
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .. import _core, options
+from ..analysis import surface, theory
+from ..options import FluidOptions
+from . import relaxed_start as kept
+from .base import series as _series
+from .fluid import GRAVITY, FluidSceneSpec, fluid_options
+from .standing_wave_plots import plots
+
+__all__ = [
+    "DEFAULTS",
+    "PRESETS",
+    "StandingWave",
+    "preset_parameters",
+    "standing_wave_simulation",
+]
+
+SNAPSHOT_TIMES = (0.3, 0.6, 0.9, 1.1, 1.7)
+"""Times of the particle snapshots (the paper's Fig. 3), s."""
+
+RMS_WINDOWS = (3.4, 5.0)
+"""Upper ends of the windows ``[0, t_max]`` of the RMS errors against theory, s."""
+
+PRESETS = ("paper", "accurate")
+"""Named set-ups of the standing wave (``--preset``)."""
+
+RELAXED_START = "relaxed_start.npz"
+"""File in the run folder that keeps the relaxed still-water set of ``--lattice relaxed``."""
+
+DENSITY = 1000.0
+
+DEFAULTS: dict[str, Any] = {"skin": 0.15}
+"""The standing wave's own defaults of :class:`~hpm_rs.options.FluidOptions`. Its particles
+move a few hundredths of a spacing per step, so a thin Verlet skin costs few extra rebuilds
+and saves list entries in every pair pass (3–20 % per run; ``docs/method.md``). Fast flows
+(the dam break) keep 0.3, which allows 0.375 spacings of travel per step at support 2.5."""
+
+
+def preset_parameters(name: str, dx: float, dt: float) -> dict[str, Any]:
+    """Support, lattice and core repulsion of preset ``name`` at spacing ``dx`` and step
+    ``dt``. ``accurate``: support 4 dx, a relaxed start, and a core of radius 0.5 dx whose
+    pressure ``ρ (dx/2)² / (100 dt²)`` puts its pair frequency at ``ω·dt ≈ 0.5``
+    (``ω² = 24 P/(ρ r_c²)``; 250 Pa at dx 0.01 and 1000 Pa at dx 0.02, dt 1e-3)."""
+    if name == "paper":
+        return {"support": 2.5, "lattice": "square", "core_radius": 0.0, "core_pressure": 0.0}
+    if name == "accurate":
+        pressure = DENSITY * (0.5 * dx) ** 2 / (100.0 * dt * dt)
+        return {
+            "support": 4.0,
+            "lattice": "relaxed",
+            "core_radius": 0.5,
+            "core_pressure": pressure,
+        }
+    raise ValueError(f"preset must be one of {', '.join(PRESETS)}, got {name!r}")
+
+
+def standing_wave_simulation(
+    dim: int = 2,
+    spacing: float = 0.01,
+    dt: float = 1e-3,
+    amplitude: float = 0.1,
+    depth: float = 1.0,
+    wavelength: float = 2.0,
+    *,
+    walls: str = "planar",
+    density: float = DENSITY,
+    slab_layers: int = 8,
+    lattice: str = "square",
+    relax_time: float = 2.0,
+    relaxed_start: str | os.PathLike[str] | None = None,
+    relax_progress: Callable[[int, int], None] | None = None,
+    relaxed_from: str | os.PathLike[str] | None = None,
+    threads: int = 0,
+    options: FluidOptions | None = None,
+    **option_overrides: Any,
+) -> _core.Simulation:
+    """The paper's standing wave (Suzuki & Koshizuka, §3(1)) as a simulation.
+
+    A periodic box ``−λ/2 ≤ x < λ/2`` (and ``0 ≤ z < slab_layers·dx`` in 3D) of fluid of depth
+    ``h`` at rest, with the initial surface ``η0(x) = A cos k(x + λ/2)`` on a square lattice
+    of spacing ``dx``, under gravity ``(0, −9.81[, 0])``. The fluid's physics and solver are
+    ``options`` (:class:`~hpm_rs.options.FluidOptions`, the scene's :data:`DEFAULTS` when
+    not given) or its fields as keyword arguments (``support=4.0``); they are the same for
+    the relaxation and the run.
+
+    ``walls="planar"`` replaces the bottom wall particles by a smeared planar wall at
+    ``y = −h`` (``ceil(support)`` layers), which keeps the tangential momentum an exact
+    symmetry; ``walls="particles"`` keeps ``ceil(support)`` layers of fixed wall particles.
+
+    ``lattice="relaxed"`` starts from a settled particle set instead of the square lattice:
+    still water of depth ``h`` on the lattice is relaxed by kinetic damping
+    (:meth:`Simulation.relax`) for ``relax_time`` simulated seconds at ``dt``, then every
+    column is stretched vertically by ``(h + η0(x))/h`` (masses and volumes with it). The
+    square lattice under hydrostatic pressure is not a stable equilibrium of the discrete
+    Lagrangian (``docs/method.md``); the relaxed set is much quieter.
+
+    ``relaxed_start`` names a ``.npz`` file that keeps the relaxed still-water set
+    (:mod:`.relaxed_start`): if it holds the set for these parameters, the relaxation is
+    skipped; otherwise the relaxation runs (continuing one kept there) and the file is
+    written. ``relax_progress(done, total)`` is called as the relaxation goes.
+    ``relaxed_from`` names the ``relaxed_start`` file of another run to take the set from;
+    its parameters must be these except for the solver's costs
+    (:data:`~.relaxed_start.SOLVER_ONLY_KEYS`), else a ``ValueError`` names those that
+    differ.
+    """
+    opts = fluid_options(options if options is not None else FluidOptions(**DEFAULTS), {})
+    opts = fluid_options(opts, option_overrides)
+    if relaxed_from is not None and lattice != "relaxed":
+        raise ValueError("relaxed_from needs lattice='relaxed'")
+    if lattice not in ("square", "relaxed"):
+        raise ValueError(f"lattice must be 'square' or 'relaxed', got {lattice!r}")
+    if walls not in ("planar", "particles"):
+        raise ValueError(f"walls must be 'planar' or 'particles', got {walls!r}")
+    if dim not in (2, 3):
+        raise ValueError(f"dim must be 2 or 3, got {dim}")
+    wall_layers = math.ceil(opts.support)
+    scene = _core.standing_wave(
+        dim=dim,
+        spacing=spacing,
+        amplitude=amplitude,
+        depth=depth,
+        wavelength=wavelength,
+        density=density,
+        wall_layers=wall_layers,
+        slab_layers=slab_layers,
+    )
+    positions = np.asarray(scene["positions"], dtype=np.float64)
+    velocities = np.asarray(scene["velocities"], dtype=np.float64)
+    masses = np.asarray(scene["masses"], dtype=np.float64)
+    kinds = np.asarray(scene["kinds"])
+    planar_walls: list[tuple[int, float, int, int]] | None = None
+    if walls == "planar":
+        keep = kinds != 1
+        positions, velocities, masses, kinds = (
+            positions[keep],
+            velocities[keep],
+            masses[keep],
+            kinds[keep],
+        )
+        planar_walls = [(1, -float(depth), -1, wall_layers)]
+    volumes = None
+    if lattice == "relaxed":
+        if not (math.isfinite(relax_time) and relax_time >= 0.0):
+            raise ValueError(f"relax_time must be a non-negative time, got {relax_time}")
+        # The still water is relaxed with the reference surface and RATTLE whatever the
+        # run uses, so neither enters the key.
+        still_opts = dataclasses.replace(opts, free_surface="reference", integrator="rattle")
+        physics = {
+            k: v
+            for k, v in _params_of(still_opts).items()
+            if k not in ("free_surface", "integrator")
+        }
+        key = json.dumps(
+            {
+                **physics,
+                "version": _core.__version__,
+                "dim": dim,
+                "spacing": spacing,
+                "dt": dt,
+                "depth": depth,
+                "wavelength": wavelength,
+                "walls": walls,
+                "density": density,
+                "slab_layers": slab_layers,
+                "relax_time": relax_time,
+            },
+            sort_keys=True,
+        )
+        cached = kept.read(relaxed_start, key)
+        if cached is None and relaxed_from is not None:
+            cached = kept.read_from(relaxed_from, key)
+            if relaxed_start is not None:
+                kept.write(relaxed_start, key, *cached)
+        if cached is not None:
+            settled, still_mass = cached
+        else:
+            still = standing_wave_simulation(
+                dim,
+                spacing,
+                dt,
+                0.0,
+                depth,
+                wavelength,
+                walls=walls,
+                density=density,
+                slab_layers=slab_layers,
+                threads=threads,
+                options=still_opts,
+            )
+            kept.relax(still, math.ceil(relax_time / dt), relaxed_start, key, relax_progress)
+            still_kinds = np.asarray(still.kinds)
+            settled = np.asarray(still.positions, dtype=np.float64)[still_kinds == 0]
+            still_mass = np.asarray(still.masses, dtype=np.float64)[still_kinds == 0]
+            if relaxed_start is not None:
+                kept.write(relaxed_start, key, settled, still_mass)
+        k = 2.0 * math.pi / wavelength
+        stretch = (depth + amplitude * np.cos(k * (settled[:, 0] + 0.5 * wavelength))) / depth
+        settled = settled.copy()  # the set read or relaxed above is left as it was
+        settled[:, 1] = -depth + (settled[:, 1] + depth) * stretch
+        fluid_mass = still_mass * stretch
+        wall = kinds == 1
+        positions = np.vstack([settled, positions[wall]])
+        velocities = np.zeros_like(positions)
+        masses = np.concatenate([fluid_mass, masses[wall]])
+        kinds = np.concatenate([np.zeros(len(settled), dtype=kinds.dtype), kinds[wall]])
+        volumes = masses / density
+    return _core.Simulation(
+        positions,
+        velocities,
+        masses,
+        kinds,
+        volumes=volumes,
+        dt=dt,
+        spacing=float(np.asarray(scene.get("spacing", spacing), dtype=np.float64)),
+        box_lo=[float(v) for v in np.asarray(scene["box_lo"], dtype=np.float64)],
+        box_hi=[float(v) for v in np.asarray(scene["box_hi"], dtype=np.float64)],
+        periodic=[bool(p) for p in np.asarray(scene["periodic"], dtype=bool)],
+        gravity=[0.0, -GRAVITY] + ([0.0] if dim == 3 else []),
+        threads=threads,
+        planar_walls=planar_walls,
+        **opts.core_kwargs(),
+    )
+
+
+def _params_of(opts: FluidOptions) -> dict[str, Any]:
+    return options.to_params(opts)
+
+
+class StandingWave(FluidSceneSpec):
+    """The paper's case: depth 1 m, wavelength 2 m, A = 0.1 m, dx 0.01 m, dt 1e-3 s, 5 s."""
+
+    name = "standing-wave"
+    description = (
+        "standing wave in a periodic box, depth 1 m, wavelength 2 m, A = 0.1 m (paper §3(1))"
+    )
+    default_dt = 1e-3
+    default_t_end = 5.0
+    default_output_every = 0.005
+    fluid_defaults = DEFAULTS
+    fluid_left = ("support", "core_radius", "core_pressure")
+
+    def add_arguments(self, parser: argparse.ArgumentParser) -> None:
+        parser.add_argument("--dim", type=int, choices=(2, 3), default=2, help="dimension (2)")
+        parser.add_argument("--dx", type=float, default=0.01, help="particle spacing, m (0.01)")
+        parser.add_argument(
+            "--amplitude", type=float, default=0.1, help="wave amplitude A, m (0.1)"
+        )
+        parser.add_argument("--depth", type=float, default=1.0, help="water depth h, m (1)")
+        parser.add_argument("--wavelength", type=float, default=2.0, help="wavelength λ, m (2)")
+        parser.add_argument(
+            "--walls",
+            choices=("planar", "particles"),
+            default="planar",
+            help="bottom wall: smeared planar wall or wall particles (planar)",
+        )
+        parser.add_argument(
+            "--slab-layers", type=int, default=8, help="lattice layers across the 3D slab (8)"
+        )
+        parser.add_argument(
+            "--lattice",
+            choices=("square", "relaxed"),
+            default=None,
+            help="initial particles: the paper's square lattice, or still water relaxed by "
+            "kinetic damping and stretched to the initial surface (from --preset)",
+        )
+        parser.add_argument(
+            "--relax-time",
+            type=float,
+            default=2.0,
+            help="simulated seconds of relaxation for --lattice relaxed (2)",
+        )
+        parser.add_argument(
+            "--relaxed-from",
+            type=Path,
+            default=None,
+            help="take the relaxed still-water set from this relaxed_start.npz of another "
+            "run instead of relaxing; its parameters must be these up to the solver's "
+            "costs (precision, refactorisation, skin, ordering)",
+        )
+        parser.add_argument(
+            "--preset",
+            choices=tuple(PRESETS),
+            default="paper",
+            help="paper: the paper's set-up (square lattice, support 2.5); accurate: support "
+            "4, relaxed start, core repulsion of radius 0.5 dx and pressure ρ(dx/2)²/(100 dt²), "
+            "which comes closest to the accuracy targets at dx 0.01 (README). Flags given "
+            "explicitly override the preset; --support, --core-radius, --core-pressure and "
+            "--lattice default to it (paper)",
+        )
+        self.add_fluid_arguments(parser)
+
+    def parameters(self, args: argparse.Namespace) -> dict[str, Any]:
+        dt = getattr(args, "dt", None)
+        preset = preset_parameters(args.preset, args.dx, self.default_dt if dt is None else dt)
+        fluid = options.from_namespace(FluidOptions, args, **self.fluid_defaults, **preset)
+        return {
+            "dim": args.dim,
+            "dx": args.dx,
+            "amplitude": args.amplitude,
+            "depth": args.depth,
+            "wavelength": args.wavelength,
+            **options.to_params(fluid),
+            "walls": args.walls,
+            "slab_layers": args.slab_layers,
+            "preset": args.preset,
+            "lattice": preset["lattice"] if args.lattice is None else args.lattice,
+            "relax_time": args.relax_time,
+            "relaxed_from": None if args.relaxed_from is None else str(args.relaxed_from),
+        }
+
+    def build(
+        self,
+        params: dict[str, Any],
+        relaxed_start: Path | None = None,
+        progress: Callable[[int, int], None] | None = None,
+    ) -> _core.Simulation:
+        p = params
+        return standing_wave_simulation(
+            dim=p["dim"],
+            spacing=p["dx"],
+            dt=p["dt"],
+            amplitude=p["amplitude"],
+            depth=p["depth"],
+            wavelength=p["wavelength"],
+            walls=p["walls"],
+            slab_layers=p["slab_layers"],
+            lattice=p["lattice"],
+            relax_time=p["relax_time"],
+            relaxed_start=relaxed_start,
+            relax_progress=progress,
+            relaxed_from=p.get("relaxed_from"),
+            threads=p.get("threads", 0),
+            options=self.fluid(p),
+        )
+
+    def build_in(
+        self,
+        params: dict[str, Any],
+        out: Path,
+        progress: Callable[[int, int], None] | None = None,
+    ) -> _core.Simulation:
+        # The relaxed still-water set is kept in the run folder: a resume reads it back
+        # instead of relaxing again (bit for bit the same set; the checkpoint's
+        # fingerprint check guards the rest), and a relaxation that was stopped goes on
+        # from the state kept there.
+        if params.get("lattice", "square") == "relaxed":
+            return self.build(params, out / RELAXED_START, progress)
+        return self.build(params)
+
+    def start(self, sim: Any, params: dict[str, Any]) -> surface.SurfaceProbe:
+        info = dict(sim.info())
+        dx = _info_float(info, "spacing", params["dx"])
+        support_radius = _info_float(info, "support_radius", params["support"] * dx)
+        half = 1.5 * abs(params["amplitude"]) + 2.0 * support_radius
+        y_lo = max(-half, -params["depth"] + 0.5 * support_radius)
+        level = None
+        if params.get("lattice", "square") == "relaxed":
+            # Stretched columns hold exactly the volume under η0: the level at x = 0 is η0(0).
+            level = float(
+                theory.linear_eta(
+                    0.0, 0.0, params["amplitude"], params["depth"], params["wavelength"]
+                )
+            )
+        return surface.SurfaceProbe(
+            sim, params["depth"], y_lo, half, spacing=dx, column_level=level
+        )
+
+    def columns(self, sim: Any, params: dict[str, Any]) -> list[str]:
+        return _columns(int(sim.dim))
+
+    def sample(
+        self, sim: Any, params: dict[str, Any], ctx: surface.SurfaceProbe
+    ) -> dict[str, float]:
+        raw = ctx.raw(sim)
+        row = super().sample(sim, params, ctx)
+        row["eta_centre"] = raw - ctx.offset
+        row["eta_centre_raw"] = raw
+        row["angular_momentum"] = row.get("angular_momentum_z", math.nan)
+        return row
+
+    def energy_scale(self, sim: Any, params: dict[str, Any]) -> float:
+        """The wave energy ρgA²λ/4 (times the slab thickness in 3D)."""
+        e = theory.wave_energy(params["amplitude"], params["wavelength"], DENSITY)
+        info = dict(sim.info())
+        return e * _slab_thickness(info, argparse.Namespace(**params), int(sim.dim))
+
+    def snapshot_times(self, params: dict[str, Any]) -> tuple[float, ...]:
+        return SNAPSHOT_TIMES
+
+    def summarize(
+        self,
+        sim: Any,
+        params: dict[str, Any],
+        ctx: Any,
+        rows: list[dict[str, float]],
+        history: dict[str, NDArray[np.float64]],
+    ) -> dict[str, Any]:
+        args = argparse.Namespace(**params)
+        info = dict(sim.info())
+        out: dict[str, Any] = {
+            "fluid_particles": int(sim.n_fluid),
+            "surface_estimator": ctx.as_dict() if ctx is not None else None,
+        }
+        out.update(_accuracy(args, rows))
+        out.update(_conservation(history, args, info, rows, int(sim.dim)))
+        return out
+
+    def plots(
+        self,
+        out: Path,
+        params: dict[str, Any],
+        rows: list[dict[str, float]],
+        snapshots: list[dict[str, Any]],
+        summary: dict[str, Any],
+    ) -> list[str]:
+        return plots(out, argparse.Namespace(**params), rows, snapshots, summary)
+
+
+def _info_float(info: dict[str, Any], key: str, default: float) -> float:
+    value = info.get(key)
+    return default if value is None else float(value)
+
+
+def _columns(dim: int) -> list[str]:
+    cols = [
+        "t",
+        "step",
+        "eta_centre",
+        "eta_centre_raw",
+        "e_kinetic",
+        "e_potential",
+        "e_total",
+        "momentum_x",
+        "momentum_y",
+    ]
+    if dim == 3:
+        cols.append("momentum_z")
+    cols.append("angular_momentum")
+    if dim == 3:
+        cols += ["angular_momentum_x", "angular_momentum_y"]
+    cols += [
+        "residual_max",
+        "residual_rms",
+        "newton_iterations",
+        "solver_iterations",
+        "active_set_sweeps",
+        "active_constraints",
+        "rebuilt",
+    ]
+    return cols
+
+
+def _accuracy(args: argparse.Namespace, rows: list[dict[str, float]]) -> dict[str, Any]:
+    """RMS errors of ``eta_centre/A`` against the theories over ``[0, t_max]``."""
+    t = _series(rows, "t")
+    eta = _series(rows, "eta_centre")
+    amp, h, lam = args.amplitude, args.depth, args.wavelength
+    if t.size == 0 or amp == 0.0:
+        return {"rms_error_over_amplitude": None}
+    nonlinear = theory.nonlinear_reference(amp, h, lam)
+    out: dict[str, Any] = {}
+    for window in RMS_WINDOWS:
+        t_max = min(window, float(t[-1]))
+        entry: dict[str, Any] = {"t_max": t_max}
+        entry["linear"] = (
+            theory.rms_error(t, eta, t, theory.linear_eta(0.0, t, amp, h, lam), t_max) / amp
+        )
+        entry["second_order"] = (
+            theory.rms_error(t, eta, t, theory.second_order_eta(0.0, t, amp, h, lam), t_max) / amp
+        )
+        if nonlinear is not None:
+            entry["nonlinear"] = theory.rms_error(t, eta, *nonlinear, min(t_max, 5.0)) / amp
+        else:
+            entry["nonlinear"] = None
+        out[f"0-{window:g}s"] = entry
+    return {"rms_error_over_amplitude": out}
+
+
+def _slab_thickness(info: dict[str, Any], args: argparse.Namespace, dim: int) -> float:
+    if dim != 3:
+        return 1.0
+    if info.get("slab_thickness") is not None:
+        return _info_float(info, "slab_thickness", 1.0)
+    return args.slab_layers * _info_float(info, "spacing", args.dx)
+
+
+def _conservation(
+    hist: dict[str, NDArray[np.float64]],
+    args: argparse.Namespace,
+    info: dict[str, Any],
+    rows: list[dict[str, float]],
+    dim: int,
+) -> dict[str, Any]:
+    """Energy, momentum, residual and Newton statistics over every step (or every sample)."""
+    source = "steps" if hist.get("e_total", np.empty(0)).size else "samples"
+    if source == "samples":
+        hist = {k: _series(rows, k) for k in _columns(dim)}
+    e_wave = theory.wave_energy(args.amplitude, args.wavelength, DENSITY)
+    e_wave *= _slab_thickness(info, args, dim)
+    res: dict[str, Any] = {"statistics_over": source, "wave_energy": e_wave}
+    e = hist.get("e_total", np.empty(0))
+    if e.size and e_wave > 0:
+        rel = (e - e[0]) / e_wave
+        res["energy_error_max"] = float(np.nanmax(np.abs(rel)))
+        res["energy_error_final"] = float(rel[-1])
+    else:
+        res["energy_error_max"] = None
+    for key, name in (("momentum_x", "momentum_x_max"), ("residual_max", "residual_max_max")):
+        v = hist.get(key, np.empty(0))
+        res[name] = float(np.nanmax(np.abs(v))) if v.size else None
+    newton = hist.get("newton_iterations", np.empty(0))
+    step = hist.get("step", np.arange(newton.size, dtype=np.float64))
+    newton = newton[step > 0] if step.shape == newton.shape else newton
+    res["newton_iterations_mean"] = float(np.mean(newton)) if newton.size else None
+    res["newton_iterations_max"] = int(np.max(newton)) if newton.size else None
+    return res
