@@ -10,7 +10,7 @@ Walls are Akinci 2012 boundary particles (boundaryHandlingMethod 0) read from a 
 file: ``--wall-layers`` layers on the continuation of the fluid lattice, i.e. the first
 layer half a spacing outside the wall line, one spacing from the outermost fluid particles.
 
-The centre elevation is measured like hpm_rs (hpm_rs.surface): the colour field
+The centre elevation is measured like hpm_rs (hpm_rs.analysis.surface): the colour field
 c(x) = sum_j dx^2 W(|x - q_j|) with the 2D Wendland C2 kernel of support 2.5 dx, the
 highest crossing of c = 0.5 on the line x = 0 (grid of dx/4 from y = 0.5 down, then
 bisection to 1e-10 m), calibrated at t = 0 by subtracting
