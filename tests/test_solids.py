@@ -68,15 +68,17 @@ def test_forces_are_gradients_of_the_energy_through_the_binding() -> None:
             qp[k, a] += eps
             qm[k, a] -= eps
             fd = (sim.potential_and_gradient(qp)[0] - sim.potential_and_gradient(qm)[0]) / (2 * eps)
-            assert abs(fd - g[k, a]) < 1e-5 * np.abs(g).max()
+            # the central difference's own error at 1e-9 m: measured 9.1e-9 at most
+            assert abs(fd - g[k, a]) < 3e-8 * np.abs(g).max()
 
 
 def test_spinning_plate_conserves_momenta_and_energy(tmp_path: Path) -> None:
     s = _run("spinning-plate", tmp_path, dx=0.01, t_end=0.02, samples=50)
+    # Round-off: measured 2.3e-15 of L, and 3.0e-16 of the momentum scale L/(0.05 m).
     assert s["angular_momentum_drift_rel"] < 1e-12
-    assert s["momentum_drift_abs"] < 1e-12 * abs(s["angular_momentum_initial"]) / 0.05
-    # Störmer-Verlet: bounded O(dt²) energy error (measured 3e-7 at the CFL-0.3 step).
-    assert s["energy_error_max_rel"] < 1e-5
+    assert s["momentum_drift_abs"] < 1e-13 * abs(s["angular_momentum_initial"]) / 0.05
+    # Störmer-Verlet: bounded O(dt²) energy error (measured 1.07e-6 at the CFL-0.3 step).
+    assert s["energy_error_max_rel"] < 3.2e-6
     with open(tmp_path / "timeseries.csv") as fh:
         rows = list(csv.DictReader(fh))
     assert {"e_kinetic", "e_strain", "angular_momentum_z", "e_total"} <= set(rows[0])
@@ -87,8 +89,8 @@ def test_spinning_plate_conserves_momenta_and_energy(tmp_path: Path) -> None:
 def test_spinning_cube_3d_conserves_momenta(tmp_path: Path) -> None:
     s = _run("spinning-plate", tmp_path, dim=3, dx=0.02, t_end=0.01, samples=20)
     assert s["n_particles"] == 125
-    assert s["angular_momentum_drift_rel"] < 1e-12
-    assert s["energy_error_max_rel"] < 1e-5
+    assert s["angular_momentum_drift_rel"] < 1e-12  # round-off (measured 1.6e-15)
+    assert s["energy_error_max_rel"] < 1e-5  # measured 4.2e-6
 
 
 def _drop(cfl: float) -> tuple[ElasticSimulation, list[float]]:
@@ -114,7 +116,8 @@ def test_block_dropped_on_a_wall_bounces_conservatively() -> None:
     errors = []
     for cfl in (0.3, 0.15):
         sim, vy = _drop(cfl)
-        assert min(vy) < -1.9 and vy[-1] > 1.0  # it hit the wall and came back up
+        # it hit the wall and came back up (measured: -2.01 m/s, then 1.22 m/s)
+        assert min(vy) < -1.9 and vy[-1] > 1.0
         assert sim.diagnostics()["e_potential"].max() > 0
         e = sim.diagnostics()["e_total"]
         errors.append(np.abs(e - e[0]).max())
@@ -125,20 +128,23 @@ def test_block_dropped_on_a_wall_bounces_conservatively() -> None:
 
 def test_oscillating_plate_period_converges_to_thin_plate_theory(tmp_path: Path) -> None:
     # Measured (neo-Hookean, hourglass 0.1, CFL 0.3): T/T_theory = 1.257 (4 layers through
-    # the thickness), 1.123 (6), 1.052 (10): convergence from above. Asserted: within 15 %
-    # at 6 layers and the error shrinking by more than a factor 1.6 from 4 to 6 layers.
-    # CI economy: CFL 0.5 (the period is the same to 4e-4) and 0.5 s (three crossings).
+    # the thickness), 1.123 (6), 1.052 (10): convergence from above. CI economy: CFL 0.5
+    # (the period is the same to 4e-4) and 0.5 s (three crossings), which measure
+    # T/T_theory = 1.2567 (4 layers) and 1.1228 (6): errors 0.2567 and 0.1228, a ratio of
+    # 2.09 (order 1.8 in the layer count). Asserted: the error at 6 layers within ±10 % of
+    # the measured one, and the ratio in a band that fails for first order (1.5) and for
+    # third (3.4).
     runs = {}
     for n in (4, 6):
         dt = _step("oscillating-plate", cfl=0.5, dx=0.02 / n)
         runs[n] = _run("oscillating-plate", tmp_path / f"l{n}", dx=0.02 / n, dt=dt, t_end=0.5)
     r4, r6 = runs[4], runs[6]
     e4, e6 = r4["period_ratio"] - 1, r6["period_ratio"] - 1
-    assert 0 < e6 < 0.15, r6["period_ratio"]
-    assert e4 / e6 > 1.6, (e4, e6)
+    assert 0.11 < e6 < 0.135, r6["period_ratio"]
+    assert 1.7 < e4 / e6 < 2.5, (e4, e6)
     assert r6["period_theory"] == pytest.approx(0.25406, rel=1e-4)
     assert r6["tip_velocity_initial"] == pytest.approx(0.05 * r6["c0"])
-    assert r6["energy_error_max_rel"] < 1e-4  # measured 1.1e-5
+    assert r6["energy_error_max_rel"] < 3.5e-5  # measured 1.11e-5
     with open(tmp_path / "l6" / "timeseries.csv") as fh:
         row = next(csv.DictReader(fh))
     assert {"tip_x", "tip_y"} <= set(row)
@@ -153,18 +159,26 @@ def test_plate_mode_shape_matches_the_paper_normalisation() -> None:
 
 def test_colliding_rings_bounce_without_interpenetration(tmp_path: Path) -> None:
     s = _run("colliding-rings", tmp_path, dx=0.0025, samples=200)
+    # The rings exchange momentum through the contact: each ring's velocity reverses
+    # (measured: +6.868 m/s each way before, -5.360 and +5.360 m/s after).
     assert s["bounced"], s
-    assert s["x_gap_min_over_dx"] > 0.3  # measured 0.64 (dx 0.002), never overlapping
-    assert s["min_distance_over_dx"] > 0.5
-    assert s["min_jacobian"] > 0.5  # no tensile break-up or inversion
-    assert s["contact_pairs_max"] > 0
-    assert 0.3 < s["restitution"] <= 1.0
+    assert s["vx_ring0_final"] < 0 < s["vx_ring1_final"], s
+    assert s["x_gap_min_over_dx"] > 0.3  # measured 0.63, never overlapping
+    assert s["min_distance_over_dx"] > 0.5  # measured 0.81
+    assert s["min_jacobian"] > 0.5  # no tensile break-up or inversion (measured 0.92)
+    assert s["contact_pairs_max"] > 0  # measured 42
+    # Measured: 0.780 (the rest of the kinetic energy rings on as vibration).
+    assert 0.74 < s["restitution"] < 0.82, s["restitution"]
     with open(tmp_path / "timeseries.csv") as fh:
         rows = list(csv.DictReader(fh))
-    # Equal and opposite centre-of-mass velocities: momentum is exact.
+    # Equal and opposite centre-of-mass velocities: the total momentum is kept through the
+    # collision to round-off (measured: |vx0 + vx1| 9.8e-15 m/s; |p_x| 1.5e-13 and |p_y|
+    # 1.9e-14 kg m/s, against 18 kg m/s of each ring).
     for r in rows:
-        assert abs(float(r["vx_ring0"]) + float(r["vx_ring1"])) < 1e-9
-    assert s["energy_error_max_rel"] < 1e-3
+        assert abs(float(r["vx_ring0"]) + float(r["vx_ring1"])) < 1e-12
+        assert abs(float(r["momentum_x"])) < 1e-11 and abs(float(r["momentum_y"])) < 1e-11
+    assert float(rows[0]["vx_ring0"]) == pytest.approx(s["approach_speed"], rel=1e-12)
+    assert s["energy_error_max_rel"] < 6e-4  # measured 2.0e-4
 
 
 def test_incompressible_material_keeps_volume_every_step() -> None:
@@ -172,6 +186,7 @@ def test_incompressible_material_keeps_volume_every_step() -> None:
     assert sim.info()["constrained"] and sim.info()["matrix_rows"] == sim.n_particles
     sim.step(60)
     d = sim.diagnostics()
+    # The Newton tolerance (measured 9.2e-11 at most, |J - 1| 4.3e-14 at the end).
     assert (d["residual_max"] <= 1e-10).all()
     assert np.abs(sim.jacobians - 1).max() <= 1e-10
     assert len(sim.multipliers) == sim.n_particles
@@ -195,7 +210,10 @@ def test_state_roundtrip_is_bitwise() -> None:
     with pytest.raises(ValueError, match="positions"):
         b.load_state({**saved, "positions": np.zeros((3, 2))})
     with pytest.raises(ValueError, match="lacks 'momenta'"):
-        b.load_state({"positions": saved["positions"]})
+        b.load_state({"positions": saved["positions"], "fingerprint": saved["fingerprint"]})
+    # Like the fluid's, an elastic state must say whose it is.
+    with pytest.raises(ValueError, match="lacks 'fingerprint'"):
+        b.load_state({k: v for k, v in saved.items() if k != "fingerprint"})
     other = _block(dt=1e-5)
     with pytest.raises(ValueError, match="fingerprint"):
         other.load_state(saved)
@@ -349,14 +367,15 @@ def test_incompressible_block_holds_its_volume_and_oscillates_back(tmp_path: Pat
         out = tmp_path / f"dt{f}"
         runs[f] = _run("incompressible-block", out, dt=f * dt, t_end=0.015)
     s = runs[1.0]
-    # Measured: 9.7e-11 and 1e-10 (the tolerance is 1e-10).
+    # Measured: 9.0e-11 and 9.99e-11 (the tolerance is 1e-10).
     assert s["residual_max"] <= 1e-10 and runs[0.5]["residual_max"] <= 1e-10
     assert s["min_jacobian"] >= 1.0 - 1e-10
-    # Measured: 2.3e-3 at the CFL-0.3 step and 5.4e-4 at half of it (ratio 4.28).
+    # Measured: 2.3e-3 at the CFL-0.3 step and 5.4e-4 at half of it (ratio 4.32).
     assert s["energy_error_max_rel"] < 7e-3
     ratio = s["energy_error_max_rel"] / runs[0.5]["energy_error_max_rel"]
     assert 3.2 < ratio < 4.8, ratio
-    # Measured: width 0.114 m at release, 0.083 m at its narrowest, 0.1148 m at most.
+    # Measured: width 0.114 m at release, 0.083 m at its narrowest, never wider than at
+    # release.
     assert s["width_initial"] == pytest.approx(1.2 * 0.095)
     assert s["width_min"] < 0.095
     assert s["width_max"] < 1.02 * s["width_initial"]

@@ -154,6 +154,12 @@ class RunOptions:
         flag="--output-every",
         metavar="S",
     )
+    max_memory: float | None = _opt(
+        None,
+        "refuse a run whose estimated memory exceeds this many GiB (default: the memory available)",
+        type=float,
+        metavar="GIB",
+    )
     frame_formats: tuple[str, ...] = _opt(
         FRAME_FORMATS,
         "frame formats, comma-separated: vtk, hdf5",
@@ -175,6 +181,8 @@ class RunOptions:
             raise ValueError(f"--output-every must be non-negative, got {self.frames_every}")
         if self.checkpoint_every < 0:
             raise ValueError("--checkpoint-every must be non-negative")
+        if self.max_memory is not None and not self.max_memory > 0.0:
+            raise ValueError(f"--max-memory must be positive, got {self.max_memory}")
         if self.threads < 0:
             raise ValueError(f"--threads must be 0 (all cores) or positive, got {self.threads}")
 

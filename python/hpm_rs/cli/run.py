@@ -12,13 +12,13 @@ from __future__ import annotations
 import argparse
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 from .. import scenes
 from ..run import runner
 from ..util import error, setup_logging
 
-__all__ = ["add", "parse_run", "resume_command", "run_command", "scene_parser"]
+__all__ = ["RunRequest", "add", "parse_run", "resume_command", "run_command", "scene_parser"]
 
 
 def _targets() -> str:
@@ -56,18 +56,35 @@ def scene_parser(spec: scenes.SceneSpec, command: str = "run") -> argparse.Argum
     ``--quiet``."""
     parser = spec.parser(prog=f"hpm-rs {command} {spec.name}")
     parser.add_argument("--out", type=Path, default=None, help=f"output folder (out/{spec.name})")
-    parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    _common_flags(parser)
     return parser
+
+
+def _common_flags(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    parser.add_argument(
+        "--force",
+        action="store_true",
+        help="replace another run's outputs in the output folder (refused without it)",
+    )
 
 
 def is_scene_file(target: str) -> bool:
     return target.endswith(".toml") or Path(target).is_file()
 
 
-def parse_run(
-    target: str, rest: Sequence[str]
-) -> tuple[scenes.SceneSpec, dict[str, Any], Path, bool]:
-    """``hpm-rs run TARGET REST…`` as (scene, parameters, output folder, quiet). Raises
+class RunRequest(NamedTuple):
+    """What ``hpm-rs run`` was asked."""
+
+    spec: scenes.SceneSpec
+    params: dict[str, Any]
+    out: Path
+    quiet: bool
+    force: bool
+
+
+def parse_run(target: str, rest: Sequence[str]) -> RunRequest:
+    """``hpm-rs run TARGET REST…`` as a :class:`RunRequest`. Raises
     :class:`~hpm_rs.scenes.SceneFileError` for a bad scene file and ``SystemExit`` (through
     argparse) for bad flags or an unknown scene."""
     spec = scenes.SCENES.get(target)
@@ -75,7 +92,7 @@ def parse_run(
         args = scene_parser(spec).parse_args(list(rest))
         out = args.out if args.out is not None else Path("out") / spec.name
         params = {**spec.run_parameters(args), "out": str(out)}
-        return spec, params, out, args.quiet
+        return RunRequest(spec, params, out, args.quiet, args.force)
     if not is_scene_file(target):
         known = ", ".join(sorted(scenes.SCENES))
         raise argparse.ArgumentError(
@@ -84,7 +101,7 @@ def parse_run(
     parser = argparse.ArgumentParser(prog=f"hpm-rs run {target}", description="run a scene file")
     parser.add_argument("--out", type=Path, default=None, help="output folder ([output] dir)")
     parser.add_argument("--threads", type=int, default=None, help="worker threads")
-    parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    _common_flags(parser)
     args = parser.parse_args(list(rest))
     loaded = scenes.load_scene(target)
     stem = Path(target).stem
@@ -98,19 +115,24 @@ def parse_run(
     params = {**loaded.params, "out": str(out)}
     if args.threads is not None:
         params["threads"] = args.threads
-    return loaded.spec, params, out, args.quiet
+    return RunRequest(loaded.spec, params, out, args.quiet, args.force)
 
 
 def run_command(args: argparse.Namespace) -> int:
     try:
-        spec, params, out, quiet = parse_run(args.target, args.rest)
+        req = parse_run(args.target, args.rest)
     except (scenes.SceneFileError, argparse.ArgumentError, ValueError) as exc:
         # A scene file's error names its file and line; a flag's its name and value.
         error(str(exc))
         return 2
-    setup_logging(quiet)
+    setup_logging(req.quiet)
     return runner.run(
-        spec, params, out, quiet=quiet, checkpoint_every=int(params.get("checkpoint_every") or 0)
+        req.spec,
+        req.params,
+        req.out,
+        quiet=req.quiet,
+        checkpoint_every=int(req.params.get("checkpoint_every") or 0),
+        force=req.force,
     )
 
 

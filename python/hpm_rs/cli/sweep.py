@@ -48,6 +48,9 @@ def add(sub: Any) -> None:
         help="give up on a scheduler that does not answer within S seconds (10)",
     )
     sw.add_argument("--quiet", action="store_true", help="no progress bar")
+    sw.add_argument(
+        "--force", action="store_true", help="replace the sweep already in the output folder"
+    )
 
 
 def sweep_command(args: argparse.Namespace) -> int:
@@ -62,6 +65,7 @@ def sweep_command(args: argparse.Namespace) -> int:
             threads=args.threads_per_run,
             connect_timeout=args.connect_timeout,
             quiet=args.quiet,
+            force=args.force,
         )
     except sweep.SweepError as exc:
         error(str(exc))

@@ -12,7 +12,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .. import _core
-from ..util import atomic_write, describe, jsonable
+from ..util import atomic_write, jsonable
+from .npz import NpzError, load_npz
 
 __all__ = [
     "CHECKPOINT",
@@ -80,10 +81,9 @@ def load_checkpoint(path: Path) -> dict[str, Any]:
     """Reads a checkpoint: ``meta`` (dict), ``state``, ``history`` (dicts of arrays) and
     ``snapshots`` (a list of dicts). Raises ``ValueError`` if it cannot be read."""
     try:
-        with np.load(path, allow_pickle=False) as z:
-            data = {k: z[k] for k in z.files}
-    except (OSError, ValueError, EOFError) as exc:
-        raise ValueError(f"cannot read the checkpoint {path}: {describe(exc)}") from exc
+        data = load_npz(path)
+    except NpzError as exc:
+        raise ValueError(f"cannot read the checkpoint {path}: {exc.reason}") from None
     if "meta" not in data:
         raise ValueError(f"{path} is not an hpm-rs checkpoint (no 'meta' entry)")
     try:

@@ -46,6 +46,7 @@ from numpy.typing import NDArray
 from ..options import FRAME_FORMATS as FORMATS
 from ..options import parse_formats
 from ..util import jsonable
+from .space import ensure_room
 
 __all__ = ["FORMATS", "FrameWriter", "RunData", "load", "parse_formats"]
 
@@ -122,9 +123,17 @@ def _read_pvd(path: Path) -> list[tuple[float, str]]:
     except (ET.ParseError, OSError) as exc:
         raise ValueError(f"cannot read {path}: {exc}") from exc
     out: list[tuple[float, str]] = []
+    base = path.parent.resolve()
     for ds in root.iter("DataSet"):
-        out.append((float(ds.get("timestep", "nan")), str(ds.get("file"))))
+        name = str(ds.get("file"))
+        if Path(name).is_absolute() or not (base / name).resolve().is_relative_to(base):
+            raise ValueError(f"{path} names a frame outside its folder ({name!r}): refused")
+        out.append((float(ds.get("timestep", "nan")), name))
     return out
+
+
+def _frame_bytes(frame: dict[str, Any]) -> int:
+    return sum(np.asarray(v).nbytes for v in frame.values())
 
 
 def _frame(sim: Any) -> dict[str, Any]:
@@ -176,6 +185,10 @@ class FrameWriter:
     # -- VTK --------------------------------------------------------------------------
 
     def _start_vtk(self, start_step: int) -> None:
+        if self.frames_dir.is_symlink():
+            raise ValueError(
+                f"{self.frames_dir} is a symbolic link: frames are not written through one"
+            )
         if start_step == 0:
             if self.frames_dir.is_dir():
                 for p in self.frames_dir.iterdir():
@@ -198,6 +211,7 @@ class FrameWriter:
 
     def _vtk(self, frame: dict[str, Any]) -> None:
         name = f"{FRAMES_DIR}/frame_{frame['step']:08d}.vtu"
+        ensure_room(self.frames_dir, _frame_bytes(frame))
         _write_vtu(self.out / name, frame)
         self.entries = [e for e in self.entries if e[1] != name] + [(frame["time"], name)]
         _write_pvd(self.pvd, self.entries)
@@ -227,6 +241,9 @@ class FrameWriter:
     def _hdf5(self, frame: dict[str, Any]) -> None:
         import h5py
 
+        # h5py does not survive a write that fails for room (it crashed on a full disk):
+        # the room is checked first, and a frame that would not fit is not begun.
+        ensure_room(self.h5_part, _frame_bytes(frame))
         with h5py.File(self.h5_part, "a") as f:
             if "frames" not in f:
                 n, dim = frame["positions"].shape
@@ -272,6 +289,17 @@ class FrameWriter:
         if "hdf5" in self.formats:
             self._hdf5(frame)
 
+    def abandon_hdf5(self) -> list[str]:
+        """Stops the HDF5 output and deletes its unfinished file (to make room for the
+        last good state on a full disk); returns what was dropped."""
+        if "hdf5" not in self.formats:
+            return []
+        self.formats = [f for f in self.formats if f != "hdf5"]
+        if self.h5_part.is_file() and not self.h5_part.is_symlink():
+            self.h5_part.unlink()
+            return [f"{H5} (unfinished; deleted to make room)"]
+        return []
+
     def finish(
         self,
         *,
@@ -288,6 +316,8 @@ class FrameWriter:
         if "hdf5" in self.formats and self.h5_part.is_file():
             import h5py
 
+            extra = sum(np.asarray(v).nbytes for v in history.values()) + 64 * len(rows) * 40
+            ensure_room(self.h5_part, extra)
             with h5py.File(self.h5_part, "a") as f:
                 for group, data in (
                     ("diagnostics", history),

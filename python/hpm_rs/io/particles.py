@@ -10,6 +10,7 @@ import numpy as np
 
 from .. import geometry
 from ..util import describe
+from .npz import load_npz
 
 __all__ = ["read_particles"]
 
@@ -24,8 +25,7 @@ def read_particles(
     p = Path(path)
     try:
         if p.suffix == ".npz":
-            with np.load(p, allow_pickle=False) as z:
-                data = {k: np.asarray(z[k], dtype=np.float64) for k in z.files}
+            data = {k: np.asarray(v, dtype=np.float64) for k, v in load_npz(p).items()}
             if "positions" not in data:
                 raise ValueError("no 'positions' array")
             pos = data["positions"]

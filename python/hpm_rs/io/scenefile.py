@@ -251,6 +251,7 @@ RUN_KEYS: dict[str, Check] = {
     "sample_every": positive,
     "threads": integer,
     "checkpoint_every": integer,
+    "max_memory": positive,
 }
 """``[run]``: time step, end time, sampling interval of ``timeseries.csv`` (all in s),
 worker threads (0 = all) and the checkpoint interval in steps (0 = at the end only)."""
@@ -292,6 +293,7 @@ def common_tables(doc: Doc, data: dict[str, Any], defaults: Mapping[str, Any]) -
         "output_every_s": run_v.get("sample_every", defaults["output_every_s"]),
         "threads": run_v.get("threads", 0),
         "checkpoint_every": run_v.get("checkpoint_every", 0),
+        "max_memory": run_v.get("max_memory"),
         "frames_every": out_v.get("frames_every", defaults["frames_every"]),
         "frame_formats": out_v.get("formats", list(defaults["frame_formats"])),
         "out": str(Path(out_dir)) if out_dir is not None else None,

@@ -152,7 +152,9 @@ def _config_name(k: int, overrides: dict[str, Any]) -> str:
     return f"{k:03d}_" + re.sub(r"[^A-Za-z0-9_.=+-]", "-", text)
 
 
-def run_one(scene_name: str, params: dict[str, Any], out: str) -> dict[str, Any]:
+def run_one(
+    scene_name: str, params: dict[str, Any], out: str, force: bool = False
+) -> dict[str, Any]:
     """Runs one configuration (in a worker process) exactly as ``hpm-rs run`` does and
     returns its row of ``sweep.csv`` (without the configuration's parameters)."""
     spec = scenes.get(scene_name)
@@ -165,6 +167,7 @@ def run_one(scene_name: str, params: dict[str, Any], out: str) -> dict[str, Any]
         Path(out),
         quiet=True,
         checkpoint_every=int(params.get("checkpoint_every", 0) or 0),
+        force=force,
     )
     wall = time.perf_counter() - started
     summary: dict[str, Any] = {}
@@ -218,13 +221,19 @@ def sweep(
     threads: int = 1,
     connect_timeout: float = 10.0,
     quiet: bool = False,
+    force: bool = False,
 ) -> int:
-    """Runs the grid and writes ``out/sweep.csv``; returns 0 when every configuration
+    """Runs the grid and writes ``out/sweep.csv`` (a folder holding a sweep already is
+    refused unless ``force``); returns 0 when every configuration
     succeeded, 2 otherwise (the table still holds every row). Raises :class:`SweepError`
     before any run on a bad grid, an unwritable ``out`` or an unreachable scheduler."""
     spec, base = resolve(scene)
     configs = configurations(base, grid)
     root = Path(out).resolve()
+    if (root / "sweep.csv").exists() and not force:
+        raise SweepError(
+            f"{root} holds another sweep (sweep.csv); choose another --out or give --force"
+        )
     try:
         (root / "runs").mkdir(parents=True, exist_ok=True)
         probe = root / ".write-test"
@@ -245,7 +254,11 @@ def sweep(
     try:
         log.info("sweep of %d configurations on %s", len(jobs), client.scheduler.address)
         futures = {
-            client.submit(run_one, spec.name, params, params["out"], pure=False): (k, name, ov)
+            client.submit(run_one, spec.name, params, params["out"], force, pure=False): (
+                k,
+                name,
+                ov,
+            )
             for k, (name, ov, params) in enumerate(jobs)
         }
         from distributed import as_completed

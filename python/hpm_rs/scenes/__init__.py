@@ -15,7 +15,7 @@ from .colliding_rings import colliding_rings_simulation
 from .dam_break import dam_break_particles, dam_break_simulation
 from .fluid import GRAVITY, particle_simulation
 from .incompressible_block import incompressible_block_simulation
-from .loader import LoadedScene, SceneFileError, load_scene, scene_toml
+from .loader import LoadedScene, SceneFileError, check_stored, load_scene, scene_toml
 from .oscillating_plate import oscillating_plate_simulation
 from .registry import FILE_SCENE, SCENES, get
 from .spinning_plate import spinning_plate_simulation
@@ -28,6 +28,7 @@ __all__ = [
     "LoadedScene",
     "SceneFileError",
     "SceneSpec",
+    "check_stored",
     "colliding_rings_simulation",
     "dam_break_particles",
     "dam_break_simulation",

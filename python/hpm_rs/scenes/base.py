@@ -22,7 +22,17 @@ from numpy.typing import NDArray
 from .. import options
 from ..util import describe, error
 
-__all__ = ["SceneSpec", "draw", "series"]
+__all__ = ["SceneSpec", "cells", "draw", "series"]
+
+
+def cells(extent: float, dx: Any) -> float:
+    """How many lattice cells of spacing ``dx`` fit in ``extent`` (``inf`` for a spacing that
+    is not a positive number, so that a bad value cannot pass for a small run)."""
+    try:
+        d = float(dx)
+    except (TypeError, ValueError):
+        return math.inf
+    return max(0.0, float(extent)) / d if d > 0 and math.isfinite(d) else math.inf
 
 
 class SceneSpec:
@@ -108,6 +118,17 @@ class SceneSpec:
         ``progress(done, total)``."""
         return self.build(params)
 
+    def prepare(self, params: dict[str, Any], out: Path) -> dict[str, Any]:
+        """The parameters of a fresh run in folder ``out``, with what the run reads from
+        outside (a scene file's particle files) copied into the folder, so that the folder
+        alone resumes it."""
+        return params
+
+    def stored(self, params: dict[str, Any], out: Path) -> dict[str, Any]:
+        """The parameters kept in the checkpoint of ``out``, for its resume: what they name
+        must lie inside ``out`` (raises ``ValueError`` otherwise)."""
+        return params
+
     def start(self, sim: Any, params: dict[str, Any]) -> Any:
         """Per-run context made from the initial state (e.g. a calibrated probe).
 
@@ -126,6 +147,12 @@ class SceneSpec:
         row["t"] = float(sim.time)
         row["step"] = float(sim.step_count)
         return row
+
+    def count_particles(self, params: dict[str, Any]) -> int | None:
+        """How many particles the run will have, from its parameters alone (before anything
+        is built: :mod:`hpm_rs.run.budget` refuses what will not fit); ``None`` when the
+        scene cannot say."""
+        return None
 
     def step_for(self, params: dict[str, Any]) -> float:
         """The time step when none is given: ``default_dt`` unless the scene scales it with

@@ -11,7 +11,8 @@ import numpy as np
 
 from .._core import ElasticSimulation
 from ..solids import Material, ring, simulation
-from .solid import SolidSceneSpec, line_plot, series
+from .base import cells
+from .solid import SolidSceneSpec, line_plot, series, whole
 
 __all__ = ["RINGS", "CollidingRings", "colliding_rings_simulation", "rings_material"]
 
@@ -79,6 +80,10 @@ class CollidingRings(SolidSceneSpec):
 
     def material(self, params: dict[str, Any]) -> Material:
         return rings_material(params["material"])
+
+    def count_particles(self, params: dict[str, Any]) -> int | None:
+        area = 2.0 * math.pi * (RINGS["outer"] ** 2 - RINGS["inner"] ** 2)
+        return whole(cells(area, params["dx"]) / float(params["dx"]))
 
     def make(self, **options: Any) -> ElasticSimulation:
         return colliding_rings_simulation(**options)

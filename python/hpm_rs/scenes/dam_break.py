@@ -25,7 +25,7 @@ from numpy.typing import NDArray
 
 from .. import _core, geometry, options
 from ..options import FluidOptions
-from .base import draw
+from .base import cells, draw
 from .base import series as _series
 from .drawing import particle_panels
 from .fluid import GRAVITY, FluidSceneSpec, fluid_options, particle_simulation
@@ -223,6 +223,22 @@ class DamBreak(FluidSceneSpec):
             "depth": args.depth,
             **options.to_params(options.from_namespace(FluidOptions, args)),
         }
+
+    def count_particles(self, params: dict[str, Any]) -> int | None:
+        a, dx, dim = float(params["a"]), params["dx"], int(params["dim"])
+        d = float(params.get("depth") or a)
+        layer = math.ceil(float(params.get("support", 2.5))) * float(dx)
+        length, height = float(params["tank_ratio"]) * a, float(params["wall_ratio"]) * a
+        if dim == 2:
+            fluid = cells(a, dx) * cells(2 * a, dx)
+            walls = cells(length + 2 * layer, dx) * cells(height + layer, dx)
+            walls -= cells(length, dx) * cells(height, dx)
+        else:
+            fluid = cells(a, dx) * cells(2 * a, dx) * cells(d, dx)
+            walls = (
+                cells(length + 2 * layer, dx) * cells(height + layer, dx) * cells(d + 2 * layer, dx)
+            ) - cells(length, dx) * cells(height, dx) * cells(d, dx)
+        return int(min(fluid + walls, 2.0**62)) + 1
 
     def build(self, params: dict[str, Any]) -> Any:
         p = params

@@ -18,7 +18,10 @@ so a checkpointed run resumes without the file.
 
 from __future__ import annotations
 
+import copy
 import math
+import shutil
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -26,6 +29,7 @@ import numpy as np
 
 from .. import geometry, options
 from .._core import ElasticSimulation
+from ..io.npz import member_shapes
 from ..io.particles import read_particles
 from ..io.scenefile import (
     Check,
@@ -44,9 +48,10 @@ from ..io.scenefile import (
 )
 from ..options import FluidOptions
 from ..solids import Body, Material, box, rectangle, simulation
+from .base import cells
 from .fluid import FluidSceneSpec, particle_simulation
 
-__all__ = ["CUSTOM_TABLES", "FileScene", "custom_parameters", "custom_particles"]
+__all__ = ["CUSTOM_TABLES", "FileScene", "as_tables", "custom_parameters", "custom_particles"]
 
 SCENE_KEYS = {
     "builtin",
@@ -305,6 +310,64 @@ def custom_particles(params: dict[str, Any]) -> geometry.ParticleSet:
     return geometry.ParticleSet.concat(parts)
 
 
+def as_tables(params: dict[str, Any]) -> dict[str, Any]:
+    """The tables of a scene file that give ``params`` (the inverse of
+    :func:`custom_parameters`), so that stored parameters (a checkpoint's) pass the same
+    checks as a file. Raises ``ValueError`` on parameters not of that shape."""
+    try:
+        scene = {k: params[k] for k in ("dim", "spacing", "density", "gravity", "periodic")}
+        for k in ("box_lo", "box_hi"):
+            if params.get(k) is not None:
+                scene[k] = params[k]
+        data: dict[str, Any] = {
+            "scene": scene,
+            "solver": {k: params[k] for k in FluidOptions.__dataclass_fields__ if k in params},
+            "fluid_block": [
+                {"lo": b["lo"], "hi": b["hi"], "velocity": b["velocity"]}
+                for b in params["fluid_blocks"]
+            ],
+            "particles": [
+                {k: f[k] for k in ("file", "kind", "velocity") if f.get(k) is not None}
+                for f in params["particle_files"]
+            ],
+            "wall_box": [
+                {k: w[k] for k in ("lo", "hi", "layers", "open_top")} for w in params["wall_boxes"]
+            ],
+            "planar_wall": [
+                dict(zip(("axis", "position", "side", "layers"), w)) for w in params["planar_walls"]
+            ],
+        }
+        bodies = params.get("elastic_bodies") or []
+        if bodies:
+            data["materials"] = {b["material_name"]: dict(b["material"]) for b in bodies}
+            data["elastic_body"] = [
+                {
+                    "material": b["material_name"],
+                    **{k: b[k] for k in ("lo", "hi", "file", "velocity") if b.get(k) is not None},
+                }
+                for b in bodies
+            ]
+    except (KeyError, TypeError) as exc:
+        raise ValueError(f"not the parameters of a custom scene: {exc!r}") from None
+    return data
+
+
+INPUTS = "inputs"
+"""The run folder's copy of a scene file's particle files."""
+
+
+def _rows_in(path: Path, dim: int) -> float:
+    """The particles in a particle file, from its header (``.npz``) or its lines (``.csv``)."""
+    try:
+        if path.suffix == ".npz":
+            shape = member_shapes(path).get("positions", ((0,), None))[0]
+            return float(shape[0]) if shape else 0.0
+        with path.open("rb") as fh:
+            return float(sum(chunk.count(b"\n") for chunk in iter(lambda: fh.read(1 << 20), b"")))
+    except (OSError, ValueError):
+        return 0.0  # the build names the problem
+
+
 class FileScene(FluidSceneSpec):
     """A custom scene read from a file (``hpm-rs run scene.toml``). Its parameters are the
     checked contents of the file, so a checkpointed run resumes without the file."""
@@ -316,6 +379,69 @@ class FileScene(FluidSceneSpec):
     default_output_every = 0.01
     default_frames_every = 0.0
     fluid_defaults = FILE_DEFAULTS
+
+    def count_particles(self, params: dict[str, Any]) -> int | None:
+        dim, dx = int(params["dim"]), params["spacing"]
+
+        def volume(lo: list[float], hi: list[float], grow: float = 0.0) -> float:
+            n = 1.0
+            for a, b in zip(lo, hi):
+                n *= cells(b - a + 2 * grow, dx)
+            return n
+
+        n = sum(volume(b["lo"], b["hi"]) for b in params["fluid_blocks"])
+        for w in params["wall_boxes"]:
+            layer = int(w["layers"]) * float(dx)
+            n += volume(w["lo"], w["hi"], layer) - volume(w["lo"], w["hi"])
+        files = [f["file"] for f in params["particle_files"]]
+        for b in params.get("elastic_bodies") or []:
+            if "file" in b:
+                files.append(b["file"])
+            else:
+                n += volume(b["lo"], b["hi"])
+        for f in files:
+            n += _rows_in(Path(f), dim)
+        return int(min(n, 2.0**62)) + 1
+
+    def prepare(self, params: dict[str, Any], out: Path) -> dict[str, Any]:
+        # The particle files are copied into the run folder and named relative to it.
+        inputs = Path(out) / INPUTS
+        p = copy.deepcopy(params)
+        entries = [*p["particle_files"], *[b for b in p.get("elastic_bodies") or [] if "file" in b]]
+        for k, entry in enumerate(entries):
+            source = Path(entry["file"])
+            target = inputs / f"{k:02d}-{source.name}"
+            inputs.mkdir(exist_ok=True)
+            shutil.copyfile(source, target)
+            entry["file"] = target.relative_to(out).as_posix()
+        return p
+
+    def stored(self, params: dict[str, Any], out: Path) -> dict[str, Any]:
+        root = Path(out).resolve()
+        entries = [
+            *params["particle_files"],
+            *[b for b in params.get("elastic_bodies") or [] if "file" in b],
+        ]
+        for entry in entries:
+            name = Path(str(entry["file"]))
+            if name.is_absolute() or not (root / name).resolve().is_relative_to(root):
+                raise ValueError(
+                    f"the checkpoint names the particle file {name}, outside its run folder "
+                    f"{out}: refused (a run's inputs are kept in {INPUTS}/)"
+                )
+        return params
+
+    def build_in(
+        self,
+        params: dict[str, Any],
+        out: Path,
+        progress: Callable[[int, int], None] | None = None,
+    ) -> Any:
+        p = copy.deepcopy(params)
+        entries = [*p["particle_files"], *[b for b in p.get("elastic_bodies") or [] if "file" in b]]
+        for entry in entries:
+            entry["file"] = str(Path(out) / entry["file"])
+        return self.build(p)
 
     def build(self, params: dict[str, Any]) -> Any:
         if params.get("elastic_bodies"):

@@ -12,8 +12,9 @@ import numpy as np
 
 from .._core import ElasticSimulation
 from ..solids import Material, rectangle, simulation
+from .base import cells
 from .oscillating_plate import plate_material
-from .solid import SolidSceneSpec, line_plot, series
+from .solid import SolidSceneSpec, line_plot, series, whole
 
 __all__ = ["IncompressibleBlock", "incompressible_block_simulation"]
 
@@ -71,6 +72,9 @@ class IncompressibleBlock(SolidSceneSpec):
 
     def material(self, params: dict[str, Any]) -> Material:
         return plate_material(params["material"])
+
+    def count_particles(self, params: dict[str, Any]) -> int | None:
+        return whole(cells(params["side"], params["dx"]) ** 2)
 
     def make(self, **options: Any) -> ElasticSimulation:
         return incompressible_block_simulation(**options)

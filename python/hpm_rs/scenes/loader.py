@@ -33,10 +33,10 @@ from ..io.scenefile import (
 )
 from ..util import describe
 from .base import SceneSpec
-from .file import CUSTOM_TABLES, custom_parameters
+from .file import CUSTOM_TABLES, as_tables, custom_parameters
 from .registry import FILE_SCENE, SCENES
 
-__all__ = ["LoadedScene", "SceneFileError", "load_scene", "scene_toml"]
+__all__ = ["LoadedScene", "SceneFileError", "check_stored", "load_scene", "scene_toml"]
 
 
 def _builtin_params(doc: Doc, spec: SceneSpec, table: dict[str, Any]) -> dict[str, Any]:
@@ -107,7 +107,7 @@ def load_scene(path: str | Path) -> LoadedScene:
     else:
         params_name = None
     common = common_tables(doc, data, spec.run_defaults())
-    out = common.pop("out")
+    out = _output_dir(doc, common.pop("out"), p)
     params = {**params, **common}
     if params["dt"] is None:
         params["dt"] = spec.step_for(params)
@@ -167,3 +167,62 @@ def scene_toml(name: str) -> str:
         "",
     ]
     return "\n".join(lines)
+
+
+def check_stored(spec: SceneSpec, params: dict[str, Any], where: Path, folder: Path) -> None:
+    """Passes parameters kept in a checkpoint (``where``) through the checks a scene file's
+    go through — a checkpoint is a file like any other. Raises :class:`SceneFileError`
+    naming the file and the parameter."""
+    doc = Doc(Path(where), {})
+    if not isinstance(params, dict):
+        raise doc.fail(("parameters",), "must be a table")
+    if spec is FILE_SCENE:
+        custom_parameters(doc, as_tables(params), folder)
+    else:
+        parser = spec.parser(run=False)
+        own = {a.dest for a in parser._actions if a.option_strings and a.dest != "help"}
+        checked = _builtin_params(
+            doc, spec, {k: v for k, v in params.items() if k in own and v is not None}
+        )
+        changed = sorted(k for k in checked if k in params and checked[k] != params[k])
+        if changed:
+            shown = ", ".join(
+                f"{k} ({params[k]!r} stored, {checked[k]!r} checked)" for k in changed
+            )
+            raise doc.fail(("parameters",), f"do not check out: {shown}")
+    common_tables(doc, {"run": _run_table(params)}, spec.run_defaults())
+
+
+def _run_table(params: dict[str, Any]) -> dict[str, Any]:
+    names = {
+        "dt": "dt",
+        "t_end": "t_end",
+        "output_every_s": "sample_every",
+        "threads": "threads",
+        "checkpoint_every": "checkpoint_every",
+        "max_memory": "max_memory",
+    }
+    return {key: params[name] for name, key in names.items() if params.get(name) is not None}
+
+
+def _output_dir(doc: Doc, name: str | None, path: Path) -> str | None:
+    """``[output] dir``, resolved against the scene file's folder; empty, absolute and
+    escaping names are refused (a scene file must not aim a run anywhere on the disk:
+    give such a folder on the command line with ``--out``)."""
+    if name is None:
+        return None
+    key = ("output", "dir")
+    if not name.strip():
+        raise doc.fail(key, "must name a folder (empty)")
+    given = Path(name)
+    if given.is_absolute():
+        raise doc.fail(
+            key, f"must be relative to the scene file's folder, got {name!r} (use --out)"
+        )
+    base = path.parent.resolve()
+    target = (base / given).resolve()
+    if not target.is_relative_to(base) or target == base:
+        raise doc.fail(
+            key, f"must be a folder inside the scene file's folder, got {name!r} (use --out)"
+        )
+    return str(target)

@@ -13,7 +13,8 @@ import numpy as np
 from .._core import ElasticSimulation
 from ..analysis.plate import measured_period, plate_mode_velocity, plate_period_theory
 from ..solids import Material, rectangle, simulation
-from .solid import SolidSceneSpec, line_plot, series
+from .base import cells
+from .solid import SolidSceneSpec, line_plot, series, whole
 
 __all__ = ["PLATE", "OscillatingPlate", "oscillating_plate_simulation", "plate_material"]
 
@@ -88,6 +89,10 @@ class OscillatingPlate(SolidSceneSpec):
 
     def material(self, params: dict[str, Any]) -> Material:
         return plate_material(params["material"])
+
+    def count_particles(self, params: dict[str, Any]) -> int | None:
+        dx = params["dx"]
+        return whole(cells(1.25 * PLATE["length"], dx) * cells(PLATE["thickness"], dx))
 
     def make(self, **options: Any) -> ElasticSimulation:
         return oscillating_plate_simulation(**options)

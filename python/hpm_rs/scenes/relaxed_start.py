@@ -19,6 +19,7 @@ import numpy as np
 
 from .. import _core
 from ..io.checkpoint import state_arrays, state_of, write_npz
+from ..io.npz import NpzError, load_npz
 
 __all__ = ["RELAX_SAVE_EVERY", "SOLVER_ONLY_KEYS", "read", "read_from", "relax", "write"]
 
@@ -68,12 +69,12 @@ def _read_relaxation_in_progress(
     if path is None or not Path(path).is_file():
         return None
     try:
-        with np.load(Path(path), allow_pickle=False) as f:
-            if str(f["key"]) != key or "done" not in f.files or int(f["total"]) != total:
-                return None
-            done = int(f["done"])
-            state = state_of({k: f[k] for k in f.files})
-    except (OSError, KeyError, ValueError):
+        f = load_npz(Path(path))
+        if str(f["key"]) != key or "done" not in f or int(f["total"]) != total:
+            return None
+        done = int(f["done"])
+        state = state_of(f)
+    except (NpzError, KeyError, ValueError):
         return None
     if not 0 < done < total:
         return None
@@ -85,12 +86,12 @@ def read(path: str | os.PathLike[str] | None, key: str) -> tuple[np.ndarray, np.
     if path is None or not Path(path).is_file():
         return None
     try:
-        with np.load(Path(path), allow_pickle=False) as f:
-            if str(f["key"]) != key or "positions" not in f.files:
-                return None
-            positions = np.array(f["positions"], dtype=np.float64)
-            masses = np.array(f["masses"], dtype=np.float64)
-    except (OSError, KeyError, ValueError):
+        f = load_npz(Path(path))
+        if str(f["key"]) != key or "positions" not in f:
+            return None
+        positions = np.array(f["positions"], dtype=np.float64)
+        masses = np.array(f["masses"], dtype=np.float64)
+    except (NpzError, KeyError, ValueError):
         return None  # unreadable or foreign: relax afresh and overwrite it
     if positions.ndim != 2 or masses.shape != (positions.shape[0],):
         return None
@@ -116,16 +117,16 @@ def read_from(path: str | os.PathLike[str], key: str) -> tuple[np.ndarray, np.nd
     """The relaxed set of another run kept in ``path``, whose parameters must match
     ``key`` up to :data:`SOLVER_ONLY_KEYS`."""
     try:
-        with np.load(Path(path), allow_pickle=False) as f:
-            if "key" not in f.files or "positions" not in f.files or "masses" not in f.files:
-                raise ValueError(
-                    f"relaxed_from: {path} holds no finished relaxed set (it needs "
-                    "the arrays key, positions and masses)"
-                )
-            theirs = json.loads(str(f["key"]))
-            positions = np.array(f["positions"], dtype=np.float64)
-            masses = np.array(f["masses"], dtype=np.float64)
-    except (OSError, json.JSONDecodeError) as err:
+        f = load_npz(Path(path))
+        if "key" not in f or "positions" not in f or "masses" not in f:
+            raise ValueError(
+                f"relaxed_from: {path} holds no finished relaxed set (it needs "
+                "the arrays key, positions and masses)"
+            )
+        theirs = json.loads(str(f["key"]))
+        positions = np.array(f["positions"], dtype=np.float64)
+        masses = np.array(f["masses"], dtype=np.float64)
+    except (NpzError, json.JSONDecodeError) as err:
         raise ValueError(f"relaxed_from: cannot read {path}: {err}") from err
     ours = json.loads(key)
     if not isinstance(theirs, dict):

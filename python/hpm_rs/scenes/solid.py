@@ -17,7 +17,7 @@ from .._core import ElasticSimulation
 from ..solids import MATERIAL_NAMES, Material
 from .base import SceneSpec
 
-__all__ = ["BASE_COLUMNS", "INTEGRATORS", "SolidSceneSpec", "line_plot", "series"]
+__all__ = ["BASE_COLUMNS", "INTEGRATORS", "SolidSceneSpec", "line_plot", "series", "whole"]
 
 #: The core's integrators (``--integrator``): RATTLE (Störmer–Verlet without constraints)
 #: and Yoshida's fourth-order composition of it.
@@ -48,6 +48,11 @@ _HELP = {
     "integrator": "time integrator: RATTLE (Störmer–Verlet for compressible materials) or "
     "its fourth-order Yoshida composition",
 }
+
+
+def whole(n: float) -> int:
+    """A particle count (``inf`` from a bad spacing becomes a count no machine holds)."""
+    return int(min(n, 2.0**62)) + 1
 
 
 def series(rows: list[dict[str, float]], key: str) -> NDArray[np.float64]:

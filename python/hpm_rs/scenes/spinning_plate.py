@@ -12,8 +12,9 @@ from numpy.typing import NDArray
 
 from .._core import ElasticSimulation
 from ..solids import Material, box, rectangle, simulation
+from .base import cells
 from .oscillating_plate import plate_material
-from .solid import SolidSceneSpec, line_plot, series
+from .solid import SolidSceneSpec, line_plot, series, whole
 
 __all__ = ["SpinningPlate", "spinning_plate_simulation"]
 
@@ -69,6 +70,9 @@ class SpinningPlate(SolidSceneSpec):
 
     def material(self, params: dict[str, Any]) -> Material:
         return plate_material(params["material"])
+
+    def count_particles(self, params: dict[str, Any]) -> int | None:
+        return whole(cells(params["side"], params["dx"]) ** int(params.get("dim", 2)))
 
     def make(self, **options: Any) -> ElasticSimulation:
         return spinning_plate_simulation(**options)

@@ -25,6 +25,7 @@ from .. import _core, options
 from ..analysis import surface, theory
 from ..options import FluidOptions
 from . import relaxed_start as kept
+from .base import cells
 from .base import series as _series
 from .fluid import GRAVITY, FluidSceneSpec, fluid_options
 from .standing_wave_plots import plots
@@ -244,6 +245,11 @@ def standing_wave_simulation(
     )
 
 
+def _whole(n: float) -> int:
+    """A particle count (``inf`` for a bad spacing becomes a count no machine holds)."""
+    return int(min(n, 2.0**62)) + 1
+
+
 def _params_of(opts: FluidOptions) -> dict[str, Any]:
     return options.to_params(opts)
 
@@ -330,6 +336,14 @@ class StandingWave(FluidSceneSpec):
             "relaxed_from": None if args.relaxed_from is None else str(args.relaxed_from),
         }
 
+    def count_particles(self, params: dict[str, Any]) -> int | None:
+        dx = params["dx"]
+        rows = cells(params["depth"] + abs(params["amplitude"]), dx)
+        if params.get("walls") == "particles":
+            rows += math.ceil(float(params.get("support", 2.5)))
+        layers = float(params.get("slab_layers", 8)) if params.get("dim") == 3 else 1.0
+        return _whole(cells(params["wavelength"], dx) * rows * layers)
+
     def build(
         self,
         params: dict[str, Any],
@@ -354,6 +368,11 @@ class StandingWave(FluidSceneSpec):
             threads=p.get("threads", 0),
             options=self.fluid(p),
         )
+
+    def stored(self, params: dict[str, Any], out: Path) -> dict[str, Any]:
+        # A resume reads the relaxed set from its own folder (relaxed_start.npz, written
+        # when the run started), never from the path the first run took it from.
+        return {**params, "relaxed_from": None}
 
     def build_in(
         self,

@@ -140,15 +140,14 @@ fn load<const D: usize>(sim: &mut Core<D>, d: &Bound<'_, PyDict>) -> PyResult<()
         d.get_item(k)?
             .ok_or_else(|| PyValueError::new_err(format!("state lacks '{k}'")))
     };
-    if let Some(fp) = d.get_item("fingerprint")? {
-        let fp: PyArrayLike1<'_, f64, AllowTypeChange> = fp.extract()?;
-        let given: Vec<f64> = fp.as_array().iter().copied().collect();
-        if given != fingerprint(sim) {
-            return Err(PyValueError::new_err(
-                "the state belongs to another simulation (fingerprint mismatch: particle \
-                 count, dimension, dt, spacing, support, hourglass or material differ)",
-            ));
-        }
+    // Required, as for the fluid: a state without it could belong to anything.
+    let fp: PyArrayLike1<'_, f64, AllowTypeChange> = get("fingerprint")?.extract()?;
+    let given: Vec<f64> = fp.as_array().iter().copied().collect();
+    if given != fingerprint(sim) {
+        return Err(PyValueError::new_err(
+            "the state belongs to another simulation (fingerprint mismatch: particle \
+             count, dimension, dt, spacing, support, hourglass or material differ)",
+        ));
     }
     let n = sim.n_particles();
     let q: PyArrayLike2<'_, f64, AllowTypeChange> = get("positions")?.extract()?;

@@ -9,6 +9,11 @@ use crate::error::{invalid, Result};
 use crate::Vector;
 use rayon::prelude::*;
 
+/// Grid cells allowed per particle (with at least [`MIN_CELL_CAP`] in all).
+const MAX_CELLS_PER_PARTICLE: usize = 64;
+/// The grid may always hold this many cells (32 MiB of cell offsets).
+const MIN_CELL_CAP: usize = 1 << 22;
+
 /// CSR neighbour lists for the first `n_query` particles against all particles.
 #[derive(Clone, Debug, Default)]
 pub struct NeighborList {
@@ -135,12 +140,16 @@ impl NeighborList {
             }
         }
         let total_cells = ncell.iter().try_fold(1usize, |acc, &c| acc.checked_mul(c));
+        // The grid's memory is bounded relative to the particles (64 cells per particle, at
+        // least 2^22): a sparse set spread over kilometres is refused, not given gigabytes.
+        let cap = n.saturating_mul(MAX_CELLS_PER_PARTICLE).max(MIN_CELL_CAP);
         let total_cells = match total_cells {
-            Some(t) if t <= 1usize << 31 => t,
+            Some(t) if t <= cap => t,
             _ => {
                 return invalid(format!(
-                    "particles are spread over too many cells ({ncell:?}) for radius {cutoff}; \
-                     check positions and spacing"
+                    "{n} particles are spread over too many cells ({ncell:?}, more than {cap}) \
+                     for the interaction radius {cutoff}: a particle far from the others? check \
+                     positions and spacing"
                 ))
             }
         };
@@ -454,5 +463,26 @@ mod tests {
         let dom =
             Domain::<2>::new(Vector::<2>::zeros(), Vector::<2>::repeat(1.0), [true, true]).unwrap();
         assert!(NeighborList::build(&q, 1, &dom, 0.6).is_err());
+    }
+
+    #[test]
+    fn a_sparse_set_is_refused_instead_of_a_huge_grid() {
+        // Two particles 11.6 km apart along both axes at a 0.025 m radius would need
+        // 2.2e11 cells (1.7 TB of offsets); the cap is 2^22 for so few particles.
+        let q = vec![Vector::<2>::zeros(), Vector::<2>::repeat(11_600.0)];
+        let dom = Domain::<2>::new(
+            Vector::<2>::repeat(-1.0),
+            Vector::<2>::repeat(1.0),
+            [false, false],
+        )
+        .unwrap();
+        let err = NeighborList::build(&q, 2, &dom, 0.025).unwrap_err().to_string();
+        assert!(err.contains("too many cells"), "{err}");
+        // A cloud with a splash particle a few metres off is still fine.
+        let mut q: Vec<Vector<2>> = (0..400)
+            .map(|k| Vector::<2>::new((k % 20) as f64 * 0.01, (k / 20) as f64 * 0.01))
+            .collect();
+        q.push(Vector::<2>::new(30.0, 5.0));
+        assert!(NeighborList::build(&q, q.len(), &dom, 0.025).is_ok());
     }
 }
