@@ -18,7 +18,7 @@ __all__ = ["DISK_FULL", "ensure_room", "file_size_limit", "free_bytes", "is_disk
 DISK_FULL = (errno.ENOSPC, errno.EFBIG, errno.EDQUOT)
 """The errors of a write that did not fit: no space, a file-size limit, a quota."""
 
-MARGIN = 1 << 20
+MARGIN = 1 << 18
 """Bytes kept free beyond a write's own size (metadata, the checkpoint's first bytes)."""
 
 
@@ -46,11 +46,18 @@ def ensure_room(path: Path, nbytes: int) -> None:
     file-size limit — before the write, so that nothing is half written."""
     folder = path if path.is_dir() else path.parent
     need = 2 * nbytes + MARGIN
-    if free_bytes(folder) < need:
-        raise OSError(errno.ENOSPC, f"{os.strerror(errno.ENOSPC)}: {nbytes:,} bytes for", str(path))
+    free = free_bytes(folder)
+    if free < need:
+        raise OSError(
+            errno.ENOSPC,
+            f"{os.strerror(errno.ENOSPC)}: {free:,} bytes free, {nbytes:,} to write",
+            str(path),
+        )
     limit = file_size_limit()
     size = path.stat().st_size if path.is_file() else 0
-    if limit is not None and size + need > limit:
+    # The limit is per file: the file written (a new frame's, or the growing HDF5 file)
+    # must stay below it with its metadata.
+    if limit is not None and size + nbytes + nbytes // 8 + 65536 > limit:
         raise OSError(
             errno.EFBIG, f"{os.strerror(errno.EFBIG)}: {nbytes:,} bytes more for", str(path)
         )

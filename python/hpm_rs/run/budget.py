@@ -21,7 +21,7 @@ from typing import Any
 from ..io.space import free_bytes
 from ..scenes import SceneSpec
 
-__all__ = ["Budget", "BudgetRefused", "available_memory", "check", "estimate"]
+__all__ = ["Budget", "BudgetRefused", "available_memory", "check", "estimate", "size"]
 
 _GIB = 1024**3
 BASE_BYTES = 200 * 1024**2
@@ -48,8 +48,16 @@ class Budget:
     def describe(self) -> str:
         return (
             f"{self.particles:,} particles and {self.steps:,} steps: about "
-            f"{self.memory / _GIB:.3g} GiB of memory and {self.output / _GIB:.3g} GiB of output"
+            f"{size(self.memory)} of memory and {size(self.output)} of output"
         )
+
+
+def size(n: float) -> str:
+    """Bytes for a reader: ``1.2 GiB``, ``340 MiB``, ``12 KiB``."""
+    for unit, scale in (("TiB", 1024**4), ("GiB", _GIB), ("MiB", 1024**2), ("KiB", 1024)):
+        if n >= scale:
+            return f"{n / scale:.3g} {unit}"
+    return f"{int(n)} bytes"
 
 
 def available_memory() -> int:
@@ -119,13 +127,13 @@ def check(
     what = "--max-memory" if max_memory is not None else "the memory available"
     if budget.memory > limit:
         raise BudgetRefused(
-            f"the run needs {budget.describe()}, more than {what} ({limit / _GIB:.3g} GiB); "
+            f"the run needs {budget.describe()}, more than {what} ({size(limit)}); "
             "use a coarser spacing or a smaller domain"
         )
     free = free_bytes(out)
     if budget.output > free:
         raise BudgetRefused(
-            f"the run needs {budget.describe()}, more than the {free / _GIB:.3g} GiB free on "
+            f"the run needs {budget.describe()}, more than the {size(free)} free on "
             f"the disk of {out}; write fewer frames (--output-every) or free space"
         )
     return budget

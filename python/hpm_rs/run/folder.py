@@ -30,11 +30,11 @@ class FolderRefused(ValueError):
     """The output folder cannot be used for this run; the message says why."""
 
 
-def claim(out: Path, *, resume: bool = False, force: bool = False) -> None:
+def claim(out: Path, *, resume: bool = False, force: bool = False) -> bool:
     """Makes ``out`` this run's folder, or raises :class:`FolderRefused`: when it holds
     another run's outputs (unless ``force``, or ``resume``: the folder's own run), when any
     of those is a symbolic link (nothing is written or deleted through one), or when it
-    cannot be written."""
+    cannot be written. Returns whether it made the folder."""
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise FolderRefused(f"the output folder {out} is a file")
@@ -50,6 +50,7 @@ def claim(out: Path, *, resume: bool = False, force: bool = False) -> None:
             f"{out} holds another run's outputs ({', '.join(present)}); choose another --out, "
             "continue that run with `hpm-rs resume`, or give --force to replace them"
         )
+    created = not out.exists()
     try:
         out.mkdir(parents=True, exist_ok=True)
         probe = out / f".write-test{os.getpid()}"
@@ -57,3 +58,4 @@ def claim(out: Path, *, resume: bool = False, force: bool = False) -> None:
         probe.unlink()
     except OSError as exc:
         raise FolderRefused(f"cannot write to the output folder {out}: {exc}") from None
+    return created

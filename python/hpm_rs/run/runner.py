@@ -20,6 +20,7 @@ Exit codes: 0 success, 1 interrupted (Ctrl-C or SIGTERM), 2 invalid input or a f
 from __future__ import annotations
 
 import json
+import shutil
 import time
 from pathlib import Path
 from typing import Any
@@ -31,8 +32,8 @@ from .. import _core, options, scenes
 from ..io.checkpoint import CHECKPOINT, load_checkpoint
 from ..scenes import SceneSpec
 from ..util import describe, error
-from .budget import BudgetRefused, check
-from .folder import FolderRefused, claim
+from .budget import check
+from .folder import claim
 from .loop import Terminated, step_through, write_summary
 from .progress import SetupProgress
 
@@ -74,15 +75,19 @@ def run(
         run_options = options.from_params(
             options.RunOptions, {**params, "checkpoint_every": checkpoint_every}
         )
-        claim(out, resume=resumed, force=force)
-        if not resumed:
-            params = spec.prepare(params, out)
-        start_step = int(resume_from["meta"].get("step", 0)) if resume_from else 0
-        check(spec, params, out, max_memory=run_options.max_memory, start_step=start_step)
+        created = claim(out, resume=resumed, force=force)
+        try:
+            start_step = int(resume_from["meta"].get("step", 0)) if resume_from else 0
+            check(spec, params, out, max_memory=run_options.max_memory, start_step=start_step)
+            if not resumed:
+                params = spec.prepare(params, out)
+        except (ValueError, OSError):
+            if created:  # refused before anything was written: leave no folder behind
+                shutil.rmtree(out, ignore_errors=True)
+            raise
     except (ValueError, OSError) as exc:
         # FolderRefused, BudgetRefused, a bad option: nothing was written.
-        kind = (FolderRefused, BudgetRefused)
-        error(str(exc) if isinstance(exc, kind) else describe(exc))
+        error(str(exc) if isinstance(exc, ValueError) else describe(exc))
         return 2
     summary: dict[str, Any] = {
         "scene": spec.name,

@@ -10,6 +10,7 @@ frames) are :class:`hpm_rs.options.RunOptions`; a scene only sets their defaults
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import fields
@@ -213,4 +214,7 @@ def draw(out: Path, figures: Sequence[tuple[str, Callable[[Path], bool]]]) -> li
                 written.append(name)
         except (ValueError, RuntimeError, OSError) as exc:
             error(f"could not draw {name}: {describe(exc)}")
+            # No half-written picture is left behind (a full disk leaves 0-byte PNGs).
+            with contextlib.suppress(OSError):
+                (out / name).unlink()
     return written
