@@ -10,6 +10,7 @@ from typing import Any
 
 from .. import _core, scenes
 from ..run import stress
+from ..run.folder import FolderRefused, claim
 from ..util import describe, error
 
 __all__ = ["add", "add_battery_arguments", "stress_command"]
@@ -66,6 +67,9 @@ def _parser(prog: str, spec: scenes.SceneSpec | None) -> argparse.ArgumentParser
     parser.add_argument("--threads", type=int, default=default_threads, help="worker threads")
     parser.add_argument("--out", type=Path, default=None, help="output folder (out/stress-NAME)")
     parser.add_argument("--quiet", action="store_true", help="no report on stdout")
+    parser.add_argument(
+        "--force", action="store_true", help="replace another run's outputs in the folder"
+    )
     return parser
 
 
@@ -94,6 +98,11 @@ def stress_command(args: argparse.Namespace) -> int:
         )
         return 2
     out = a.out if a.out is not None else Path("out") / f"stress-{name}"
+    try:
+        claim(out, force=a.force)
+    except FolderRefused as exc:
+        error(str(exc))
+        return 2
     return _run_battery(spec, params, out, a)
 
 
