@@ -24,9 +24,11 @@ fn free_drop_conserves_momentum_and_angular_momentum_to_round_off() {
     let h = sim.history();
     let (a, b) = (&h[0], h.last().unwrap());
     let pscale = a.momentum[0].abs() + a.momentum[1].abs();
+    // Round-off: measured 0 and 3.1e-17 of the momentum (one ulp of p_y), 4.2e-16 of the
+    // angular momentum.
     for k in 0..2 {
         assert!(
-            (a.momentum[k] - b.momentum[k]).abs() < 1e-12 * pscale,
+            (a.momentum[k] - b.momentum[k]).abs() < 1e-14 * pscale,
             "momentum {k}: {} -> {}",
             a.momentum[k],
             b.momentum[k]
@@ -35,7 +37,7 @@ fn free_drop_conserves_momentum_and_angular_momentum_to_round_off() {
     let lscale = a.angular_momentum[2].abs();
     assert!(lscale > 0.0);
     assert!(
-        (a.angular_momentum[2] - b.angular_momentum[2]).abs() < 1e-11 * lscale,
+        (a.angular_momentum[2] - b.angular_momentum[2]).abs() < 1e-13 * lscale,
         "angular momentum {} -> {}",
         a.angular_momentum[2],
         b.angular_momentum[2]
@@ -44,11 +46,13 @@ fn free_drop_conserves_momentum_and_angular_momentum_to_round_off() {
         .iter()
         .map(|d| (d.e_total - a.e_total).abs())
         .fold(0.0, f64::max);
+    // Measured: 1.7e-8 of the kinetic energy over 100 steps.
     assert!(
-        emax < 1e-4 * a.e_kinetic,
+        emax < 5e-8 * a.e_kinetic,
         "energy error {emax} of {}",
         a.e_kinetic
     );
+    // The Newton tolerance (measured 8.5e-11).
     assert!(h.iter().all(|d| d.residual_max <= 1e-10));
 }
 
@@ -143,8 +147,10 @@ fn jacobian_check<const D: usize>(walls: Vec<PlanarWall>, periodic: [bool; D]) {
             worst = worst.max((fd - gt[k][a]).abs());
         }
     }
+    // The central difference's own error at h = 1e-6: measured 2.0e-10 (2D, with and
+    // without the planar wall) and 1.8e-10 (3D) of the largest component.
     assert!(
-        worst < 1e-6 * scale,
+        worst < 6e-10 * scale,
         "Gᵀλ vs finite differences: {worst:e} (scale {scale:e})"
     );
     // G v is the transpose: vᵀ(Gᵀλ) = λᵀ(G v).
@@ -155,8 +161,9 @@ fn jacobian_check<const D: usize>(walls: Vec<PlanarWall>, periodic: [bool; D]) {
     model.gradient_times(&nl, &geom, &v, &mut gv);
     let lhs: f64 = v.iter().zip(&gt).map(|(a, b)| a.dot(b)).sum();
     let rhs: f64 = lambda.iter().zip(&gv).map(|(a, b)| a * b).sum();
+    // Round-off: measured 0 and 5.6e-17.
     assert!(
-        (lhs - rhs).abs() < 1e-10 * lhs.abs().max(1.0),
+        (lhs - rhs).abs() < 1e-14 * lhs.abs().max(1.0),
         "{lhs} vs {rhs}"
     );
     // The assembled Newton matrix: the column scatter equals the entry-by-entry merge bit
@@ -207,8 +214,9 @@ fn jacobian_check<const D: usize>(walls: Vec<PlanarWall>, periodic: [bool; D]) {
         .iter()
         .zip(&gmgx)
         .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+    // Round-off: measured 2.9e-16 (2D) and 5.3e-16 (3D).
     assert!(
-        worst < 1e-12 * scale,
+        worst < 1e-13 * scale,
         "A x vs G M⁻¹ Gᵀ x: {worst:e} of {scale:e}"
     );
 }
@@ -300,7 +308,8 @@ fn core_gradient_check<const D: usize>(smooth: bool) {
         }
     }
     let total = energy(&q);
-    assert!((total - brute).abs() <= 1e-12 * brute, "{total} vs {brute}");
+    // Round-off (another summation order): measured 2.1e-16 to 6.4e-16.
+    assert!((total - brute).abs() <= 1e-13 * brute, "{total} vs {brute}");
     let h = 1e-7;
     let mut worst: f64 = 0.0;
     let scale = force.iter().map(|f| f.norm()).fold(0.0, f64::max);
@@ -314,8 +323,10 @@ fn core_gradient_check<const D: usize>(smooth: bool) {
             worst = worst.max((fd - force[i][a]).abs());
         }
     }
+    // The central difference's own error at h = 1e-7: measured 2.3e-11 and 9.4e-11 (2D,
+    // cone and smooth), 1.2e-10 and 1.5e-10 (3D).
     assert!(
-        worst < 1e-6 * scale,
+        worst < 5e-10 * scale,
         "core force off by {worst} (scale {scale})"
     );
     let off = CoreRepulsion {
@@ -374,12 +385,15 @@ fn core_encounter_energy_error(smooth: bool, b: f64, dt: f64) -> f64 {
 
 #[test]
 fn the_smooth_core_keeps_energy_through_a_near_coincidence_and_the_cone_does_not() {
-    // 25 steps across the core's diameter at dt = 0.02, 100 at 0.005.
-    for dt in [0.02, 0.005] {
+    // 25 steps across the core's diameter at dt = 0.02, 100 at 0.005. The smooth core's
+    // energy error is largest at b = 0.1 and does not grow as the pair nears coincidence:
+    // measured 1.1e-5, 2.4e-6, 2.1e-6, 2.1e-6 at dt = 0.02 and 5.2e-8, 1.3e-8, 9.3e-9,
+    // 9.2e-9 at dt = 0.005 (b = 0.1 … 1e-4); bounds 3× the largest.
+    for (dt, bound) in [(0.02, 3.5e-5), (0.005, 1.6e-7)] {
         for b in [0.1, 1e-2, 1e-3, 1e-4] {
             let smooth = core_encounter_energy_error(true, b, dt);
             assert!(
-                smooth < 1e-4,
+                smooth < bound,
                 "smooth core: energy error {smooth} at b = {b}, dt = {dt}"
             );
         }
@@ -387,7 +401,8 @@ fn the_smooth_core_keeps_energy_through_a_near_coincidence_and_the_cone_does_not
         // leaves with an energy error of 1–20 % of the barrier, which a smaller step does not
         // remove (0.22 at dt = 0.02, 0.013 at 0.005; 0.02 at 0.0025).
         let cone = core_encounter_energy_error(false, 1e-4, dt);
-        assert!(cone > 0.01, "cone: energy error {cone} at dt = {dt}");
+        let floor = if dt > 0.01 { 0.07 } else { 0.01 };
+        assert!(cone > floor, "cone: energy error {cone} at dt = {dt}");
     }
 }
 
@@ -410,6 +425,7 @@ fn core_drop(smooth: bool, dt: f64) -> (f64, f64, f64) {
     sim.advance((0.1 / dt).round() as u64).unwrap();
     let h = sim.history();
     let first = &h[0];
+    // Round-off (of p ≈ 113 and L ≈ 25 in SI units): measured 1.3e-13 and 4.3e-14 at most.
     for d in h {
         for k in 0..2 {
             assert!((first.momentum[k] - d.momentum[k]).abs() < 1e-11);
@@ -435,9 +451,11 @@ fn the_smooth_core_keeps_energy_to_second_order_and_parts_close_particles() {
     // error of a smooth Hamiltonian, which halving the step cuts fourfold.
     let (e1, r1, _) = core_drop(true, 1e-3);
     let (e2, r2, _) = core_drop(true, 5e-4);
+    // Measured: 3.2e-5 and 8.0e-6 of the kinetic energy, a ratio of 0.2499; the pair parts
+    // to 0.92 dx at either step.
     assert!(e1 < 1e-4, "energy error {e1}");
     assert!(
-        e2 > 0.15 * e1 && e2 < 0.35 * e1,
+        e2 > 0.2 * e1 && e2 < 0.3 * e1,
         "energy error {e1} then {e2}"
     );
     assert!(r1 > 0.5 && r2 > 0.5, "the pair stayed at {r1}, {r2} dx");
@@ -448,7 +466,8 @@ fn core_repulsion_keeps_energy_and_momentum_and_parts_close_particles() {
     // A spinning drop with one particle pushed up against its neighbour, inside r_c, with
     // the cone (the smooth profile has its own test).
     let (emax, r1, e_potential) = core_drop(false, 1e-3);
-    assert!(emax < 1e-5, "energy error {emax} of the kinetic energy");
+    // Measured: 1.1e-6 of the kinetic energy; the pair parts to 0.66 dx.
+    assert!(emax < 3.5e-6, "energy error {emax} of the kinetic energy");
     // The core energy is part of the potential from the start.
     assert!(e_potential > 0.0, "core energy {e_potential}");
     // Without the core the pair closes in further (to 0.23 dx); with it, it parts.
@@ -533,19 +552,24 @@ fn coarse_standing_wave_energy_is_bounded_without_drift() {
     let wave = 1000.0 * 9.81 * 0.1 * 0.1 * 2.0 / 4.0;
     let err: Vec<f64> = h.iter().map(|d| (d.e_total - e0) / wave).collect();
     let max = err.iter().map(|e| e.abs()).fold(0.0, f64::max);
+    // Measured: 3.4e-3 of the wave energy.
     assert!(max < 5e-3, "energy error {max} of the wave energy");
     let half = err.len() / 2;
     let mean1: f64 = err[..half].iter().sum::<f64>() / half as f64;
     let mean2: f64 = err[half..].iter().sum::<f64>() / (err.len() - half) as f64;
+    // Measured: mean error −1.47e-3 over the first half, −1.66e-3 over the second; their
+    // difference is 0.053 of the largest error.
     assert!(
-        (mean2 - mean1).abs() < 0.5 * max,
+        (mean2 - mean1).abs() < 0.16 * max,
         "drift: {mean1} -> {mean2}"
     );
-    // Planar walls: horizontal momentum is an exact symmetry.
-    assert!(h.iter().all(|d| d.momentum[0].abs() < 1e-9), "x momentum");
+    // Planar walls: horizontal momentum is an exact symmetry (round-off: measured 1.3e-13).
+    assert!(h.iter().all(|d| d.momentum[0].abs() < 1e-11), "x momentum");
+    // The Newton tolerance (measured 9.98e-11).
     assert!(h.iter().all(|d| d.residual_max <= 1e-10));
+    // Measured: 5 at most.
     let newton_max = h.iter().map(|d| d.newton_iterations).max().unwrap();
-    assert!(newton_max <= 25, "Newton iterations {newton_max}");
+    assert!(newton_max <= 15, "Newton iterations {newton_max}");
 }
 
 #[test]
@@ -572,10 +596,15 @@ fn still_tank_stays_at_rest_with_pressure_balancing_gravity() {
             .iter()
             .map(|v| v.norm())
             .fold(0.0, f64::max);
-        assert!(vmax < 1e-9, "still tank moves: {vmax} (planar={planar})");
+        // Round-off grown by the instability: measured 2.9e-13 m/s (planar wall) and
+        // 8.0e-12 m/s (wall particles).
+        let bound = if planar { 3e-11 } else { 1e-9 };
+        assert!(vmax < bound, "still tank moves: {vmax} (planar={planar})");
         let h = sim.history();
+        // The Newton tolerance (measured 2.6e-14 and 7.5e-14: the tank hardly moves).
         assert!(h.iter().all(|d| d.residual_max <= 1e-10));
-        // Pair-of-rows means in the interior against ρ g depth.
+        // Pair-of-rows means in the interior against ρ g depth (measured: 0.040, 0.034 and
+        // 0.024 ρ g h from the bottom up, with either wall).
         let q = sim.positions_internal();
         let p = sim.pressure_internal();
         let dx = scene.spacing;
@@ -634,7 +663,10 @@ fn relaxation_makes_the_rest_state_an_order_of_magnitude_quieter() {
         assert!(h.iter().all(|d| d.residual_max <= 1e-10));
     }
     let (sq, rx) = (ke[0], ke[1]);
-    assert!(sq.0 < 1e-6 && sq.1 > 10.0, "square lattice {sq:?}");
+    // Measured: the square lattice 3.4e-15 J over the first 50 steps (round-off), 57.5 J
+    // over the last (63.6 J at most); the relaxed one 0.22 J, 1.85 J and 1.95 J, which is
+    // 0.034 and 0.032 of the square lattice's late mean.
+    assert!(sq.0 < 1e-12 && sq.1 > 10.0, "square lattice {sq:?}");
     assert!(
         rx.2 < 0.15 * sq.1 && rx.1 < 0.1 * sq.1,
         "relaxed {rx:?} square {sq:?}"
@@ -651,16 +683,19 @@ fn three_dimensional_slab_runs_on_the_same_code_path() {
     let mut sim = standing_wave_sim::<3>(&scene, 4e-3, true);
     sim.advance(25).unwrap();
     let h = sim.history();
+    // The Newton tolerance (measured 8.9e-11); horizontal momentum at round-off (measured
+    // 1.5e-14).
     assert!(h.iter().all(|d| d.residual_max <= 1e-10));
     assert!(h
         .iter()
-        .all(|d| d.momentum[0].abs() < 1e-9 && d.momentum[2].abs() < 1e-9));
+        .all(|d| d.momentum[0].abs() < 1e-12 && d.momentum[2].abs() < 1e-12));
     let e0 = h[0].e_total;
     let wave = 1000.0 * 9.81 * 0.01 * 2.0 / 4.0 * 0.7;
     let max = h
         .iter()
         .map(|d| (d.e_total - e0).abs() / wave)
         .fold(0.0, f64::max);
+    // Measured: 2.3e-3 of the wave energy.
     assert!(max < 5e-3, "3D energy error {max}");
 }
 
@@ -802,8 +837,10 @@ fn unilateral_dam_break_keeps_densities_below_rest_and_pressures_non_negative() 
     sim.advance(150).unwrap();
     let rho = sim.density_internal();
     let lam = sim.pressure_internal();
+    // The Newton tolerance on 1 − ρ0/ρ (1e-10), doubled for rounding: measured ρ/ρ0 − 1
+    // 1.1e-11 at most, and 1.5e-11 at most where λ > 0.
     assert!(
-        rho.iter().all(|r| *r <= rest * (1.0 + 1e-9)),
+        rho.iter().all(|r| *r <= rest * (1.0 + 2e-10)),
         "compressed particle"
     );
     assert!(lam.iter().all(|l| *l >= 0.0), "negative pressure");
@@ -811,7 +848,7 @@ fn unilateral_dam_break_keeps_densities_below_rest_and_pressures_non_negative() 
         // Complementarity: pressure only where the density is at rest.
         if l > 0.0 {
             assert!(
-                (r / rest - 1.0).abs() < 1e-8,
+                (r / rest - 1.0).abs() < 2e-10,
                 "particle {i}: λ={l} but ρ/ρ0={}",
                 r / rest
             );
@@ -836,6 +873,7 @@ fn unilateral_dam_break_keeps_densities_below_rest_and_pressures_non_negative() 
     // The column has collapsed: the front moved right of the initial width.
     let front = q[..sim.n_fluid()].iter().map(|x| x[0]).fold(0.0, f64::max);
     assert!(front > 0.4, "front at {front}");
+    // The Newton tolerance (measured 9.8e-11).
     let h = sim.history();
     assert!(h.iter().all(|d| d.residual_max <= 1e-10));
 }
@@ -927,6 +965,7 @@ fn rattle_is_second_order_and_the_composition_fourth_order() {
     let y2 = err(&run(Yoshida4, 4e-3));
     let (pr, py) = ((r1 / r2).log2(), (y1 / y2).log2());
     println!("rattle {r1:.3e} {r2:.3e} order {pr:.2}; yoshida4 {y1:.3e} {y2:.3e} order {py:.2}");
+    // Measured: orders 2.00 (3.56e-4, 8.89e-5) and 4.17 (6.81e-5, 3.78e-6).
     assert!(
         (1.7..2.4).contains(&pr),
         "RATTLE order {pr} ({r1:e}, {r2:e})"
@@ -967,7 +1006,11 @@ fn rattle_retraces_its_trajectory_when_the_momenta_are_reversed() {
         back / 0.1
     );
     assert!(moved > 1e-3, "nothing moved");
-    assert!(back < 1e-8 * scene.spacing, "reversibility error {back:e}");
+    // To the Newton tolerance: measured 4.0e-10 spacings (moved 1.35 spacings).
+    assert!(
+        back < 1.2e-9 * scene.spacing,
+        "reversibility error {back:e}"
+    );
 }
 
 /// Runs `total` steps, and `split` steps, a checkpoint, a fresh simulation restored from it
@@ -1101,7 +1144,7 @@ fn the_symbolic_analysis_is_kept_across_list_rebuilds_and_resumes_bit_for_bit() 
     assert!(every.symbolic_analyses() >= every.rebuilds());
     assert!(5 * kept.symbolic_analyses() <= kept.rebuilds() + 5);
     // The truncated pattern is only the Newton matrix and the preconditioner: the
-    // constraints are met to the same tolerance.
+    // constraints are met to the same tolerance (measured 8.9e-11).
     for d in kept.history() {
         assert!(d.residual_max <= 1e-10, "residual {}", d.residual_max);
     }
@@ -1325,8 +1368,9 @@ fn reference_unilateral_mode_releases_a_particle_thrown_off_the_surface() {
     sim.advance(100).unwrap();
     let rho = sim.density_internal();
     let lam = sim.pressure_internal();
+    // The Newton tolerance on 1 − ρ0/ρ (1e-10), doubled for rounding: measured 7.3e-11.
     for i in 0..sim.n_fluid() {
-        assert!(rho[i] <= rho0[i] * (1.0 + 1e-9), "particle {i} compressed");
+        assert!(rho[i] <= rho0[i] * (1.0 + 2e-10), "particle {i} compressed");
         assert!(lam[i] >= 0.0, "particle {i} pulls: λ = {}", lam[i]);
     }
     assert!(
@@ -1339,5 +1383,6 @@ fn reference_unilateral_mode_releases_a_particle_thrown_off_the_surface() {
     let y = sim.positions_internal()[k][1];
     println!("rose {:.3} m", y - y0);
     assert!(y - y0 > 1.5 * scene.spacing, "rose only {:.3} m", y - y0);
+    // The Newton tolerance (measured 9.5e-11).
     assert!(sim.history().iter().all(|d| d.residual_max <= 1e-10));
 }
