@@ -73,8 +73,11 @@ fn fd_check<const D: usize>(sim: &ElasticSimulation<D>, q: &[Vector<D>], what: &
             worst = worst.max((fd - grad[k][a]).abs() / scale);
         }
     }
+    // The central difference's own error at 1e-7 dx: measured 1.8e-9, 4.0e-9 and 9.3e-9
+    // (2D: St Venant–Kirchhoff, neo-Hookean, incompressible), 4.0e-9, 1.1e-8 and 2.8e-8
+    // (3D), 1.8e-9 (contact and wall).
     assert!(
-        worst < 2e-6,
+        worst < 9e-8,
         "{what}: max |fd − grad|/max|grad| = {worst:.2e}"
     );
 }
@@ -197,9 +200,11 @@ fn affine_is_exact<const D: usize>(n: [usize; D]) {
             .map(|f| (f - a).amax())
             .fold(0.0, f64::max);
         // Boundary particles included: the correction makes F exact for every particle.
+        // Round-off: measured 2.8e-15 (2D) and 1.6e-15 (3D); the hourglass energy 3.0e-28 J
+        // and 1.2e-29 J (round-off squared).
         assert!(worst < 1e-12, "D={D} {kind:?}: max |F − A| = {worst:.2e}");
         assert!(
-            sim.energies().hourglass.abs() < 1e-20,
+            sim.energies().hourglass.abs() < 1e-25,
             "hourglass energy of an affine map"
         );
     }
@@ -248,12 +253,14 @@ fn rotation_is_force_free<const D: usize>(n: [usize; D]) {
         let (_, gs) = sim.potential_at(&qs).unwrap();
         let scale = gs.iter().map(|v| v.amax()).fold(0.0, f64::max);
         let worst = g.iter().map(|v| v.amax()).fold(0.0, f64::max);
+        // Round-off: forces measured 2.8e-14 to 6.6e-14 of a 1 % stretch's; the energy 7e-30
+        // (St Venant–Kirchhoff) and 2.8e-16 (2D) and 4.0e-17 (3D) of E dx^D (neo-Hookean).
         assert!(
-            worst < 1e-10 * scale,
+            worst < 1e-11 * scale,
             "D={D} {kind:?}: |f| = {worst:.2e} vs {scale:.2e}"
         );
         assert!(
-            u.abs() < 1e-10 * E * dx.powi(D as i32),
+            u.abs() < 1e-13 * E * dx.powi(D as i32),
             "{kind:?} energy {u}"
         );
     }
@@ -300,24 +307,27 @@ fn free_body_conserves_linear_and_angular_momentum() {
         let (a, b) = (&h[0], &h[h.len() - 1]);
         let l0 = a.angular_momentum[2];
         let rel = (b.angular_momentum[2] - l0).abs() / l0.abs();
-        assert!(rel < 1e-12, "{kind:?}: angular momentum drift {rel:.2e}");
+        // Round-off: measured 2.1e-16 to 4.1e-16 of L, and 8.7e-17 to 6.1e-16 of |p|.
+        assert!(rel < 1e-13, "{kind:?}: angular momentum drift {rel:.2e}");
         let p_scale = a.momentum[0].abs() + a.momentum[1].abs();
         for ax in 0..2 {
             let dp = (b.momentum[ax] - a.momentum[ax]).abs();
             assert!(
-                dp < 1e-12 * p_scale,
+                dp < 1e-13 * p_scale,
                 "{kind:?}: momentum[{ax}] drift {dp:.2e}"
             );
         }
-        // The body did deform (the test is not trivially rigid).
-        assert!(h.iter().map(|d| d.e_strain).fold(0.0, f64::max) > 1e-6 * b.e_kinetic);
+        // The body did deform (the test is not trivially rigid): the strain energy reaches
+        // 0.020 (St Venant–Kirchhoff, neo-Hookean) and 0.013 (incompressible) of the kinetic.
+        assert!(h.iter().map(|d| d.e_strain).fold(0.0, f64::max) > 4e-3 * b.e_kinetic);
     }
     let mut sim = spinning::<3>(MaterialKind::NeoHookean, 4, 2e-5);
     sim.run(100).unwrap();
     let h = sim.history();
     let (a, b) = (&h[0], &h[h.len() - 1]);
     let rel = (b.angular_momentum[2] - a.angular_momentum[2]).abs() / a.angular_momentum[2].abs();
-    assert!(rel < 1e-12, "3D angular momentum drift {rel:.2e}");
+    // Round-off: measured 3.4e-16.
+    assert!(rel < 1e-13, "3D angular momentum drift {rel:.2e}");
 }
 
 fn max_energy_error<const D: usize>(kind: MaterialKind, dt: f64, t_end: f64) -> f64 {
@@ -338,6 +348,8 @@ fn energy_error_is_second_order_in_dt() {
         let e1 = max_energy_error::<2>(kind, 4e-5, t);
         let e2 = max_energy_error::<2>(kind, 2e-5, t);
         let ratio = e1 / e2;
+        // Measured: 6.30e-5 / 1.56e-5 = 4.03 (neo-Hookean), 1.52e-5 / 3.78e-6 = 4.02
+        // (incompressible).
         assert!(
             (3.2..4.8).contains(&ratio),
             "{kind:?}: energy errors {e1:.3e}, {e2:.3e}, ratio {ratio:.2}"
@@ -350,6 +362,8 @@ fn incompressible_material_keeps_j_at_one_every_step() {
     let mut sim = spinning::<2>(MaterialKind::IncompressibleNeoHookean, 8, 2e-5);
     assert!(sim.has_constraints());
     let tol = sim.config().solver.tolerance;
+    // The Newton tolerance: measured 7.8e-11 at most over the steps, |J − 1| 3.5e-12 at the
+    // end.
     sim.run(150).unwrap();
     for d in sim.history() {
         assert!(
@@ -375,7 +389,8 @@ fn incompressible_material_keeps_j_at_one_every_step() {
         .iter()
         .map(|d| (d.min_jacobian - 1.0).abs())
         .fold(0.0, f64::max);
-    assert!(dev > 1e3 * tol, "compressible |J−1| {dev:.2e}");
+    // Measured: 1.8e-3.
+    assert!(dev > 6e-4, "compressible |J−1| {dev:.2e}");
 }
 
 #[test]
@@ -477,6 +492,7 @@ fn clamped_particles_stay_and_prescribed_ones_move() {
         if x[0] < 0.02 {
             assert_eq!(y, *x, "clamped particle {k} moved");
         } else if x[0] > 0.07 {
+            // Round-off: measured 9.7e-17 m.
             assert!((y - (x + Vector::<2>::new(0.1 * sim.time(), 0.0))).amax() < 1e-15);
         }
     }
@@ -505,8 +521,13 @@ fn reversing_the_momenta_retraces_the_trajectory() {
             .zip(&q0)
             .map(|(a, b)| (a - b).norm())
             .fold(0.0, f64::max);
-        // Verlet is reversible to rounding; RATTLE to the Newton tolerance.
-        let bound = if sim.has_constraints() { 1e-8 } else { 1e-12 };
+        // Verlet is reversible to rounding (measured 5.4e-15 of the distance moved); RATTLE
+        // to the Newton tolerance (measured 3.5e-11).
+        let bound = if sim.has_constraints() {
+            1.1e-10
+        } else {
+            1e-12
+        };
         assert!(
             back < bound * moved,
             "{kind:?}: moved {moved:.2e}, back {back:.2e}"
@@ -531,6 +552,7 @@ fn exact_newton_fallback_converges_to_the_same_solution() {
         sim.run(20).unwrap();
         let h = sim.history();
         let iters: u32 = h.iter().map(|d| d.newton_iterations).sum();
+        // The Newton tolerance (measured 9.0e-11 quasi-Newton, 3.9e-12 exact).
         assert!(h.iter().all(|d| d.residual_max <= 1e-10));
         (sim.positions().to_vec(), iters)
     };
@@ -542,8 +564,9 @@ fn exact_newton_fallback_converges_to_the_same_solution() {
         .zip(&q_exact)
         .map(|(a, b)| (a - b).norm())
         .fold(0.0, f64::max);
-    // Same constraint manifold point up to the Newton tolerance.
-    assert!(diff < 1e-9, "positions differ by {diff:.2e}");
+    // Same constraint manifold point up to the Newton tolerance (1e-10 on J, some 1e-12 m
+    // at dx = 0.01): measured 1.4e-12 m.
+    assert!(diff < 4e-12, "positions differ by {diff:.2e}");
     assert!(
         it_exact < it_quasi,
         "exact {it_exact} vs quasi {it_quasi} iterations"
@@ -565,6 +588,7 @@ fn energy_error_with(kind: MaterialKind, dt: f64, t_end: f64, integrator: Integr
     sim.run((t_end / dt).round() as u64).unwrap();
     let h = sim.history();
     let e0 = h[0].e_total;
+    // The Newton tolerance (measured 9.9e-11 at most; 0 without constraints).
     for d in h {
         assert!(
             d.residual_max <= 1e-10,
@@ -589,10 +613,15 @@ fn the_yoshida_composition_is_fourth_order_for_solids() {
         let y1 = energy_error_with(kind, 4e-5, t, Integrator::Yoshida4);
         let y2 = energy_error_with(kind, 2e-5, t, Integrator::Yoshida4);
         println!("{kind:?}: rattle {r:.3e}, yoshida4 {y1:.3e} and {y2:.3e} (dt/2)");
-        // Measured: 2.8e-6 against 1.0e-4 (neo-Hookean), 1.5e-7 against 2.5e-5
-        // (incompressible); ratios at dt/2: 17.1 and 16.3.
+        // Measured: 2.8e-6 against 1.0e-4 (neo-Hookean, 0.027), 1.5e-7 against 2.5e-5
+        // (incompressible, 0.0062); ratios at dt/2: 17.1 and 16.3.
+        let share = if kind == MaterialKind::NeoHookean {
+            0.08
+        } else {
+            0.02
+        };
         assert!(
-            y1 < 0.08 * r,
+            y1 < share * r,
             "{kind:?}: yoshida4 {y1:.3e} against rattle {r:.3e}"
         );
         let ratio = y1 / y2;
