@@ -68,6 +68,7 @@ fn a_sum_of_a_fluid_and_a_solid_keeps_both_constraints_energy_and_momenta() {
     let de = (total(f1, e1) - total(f0, e0)).abs() / (f0.e_kinetic + e0.e_kinetic);
     // Measured: 1.35e-9 of the kinetic energy over 100 steps.
     assert!(de < 4e-9, "energy error {de:.2e}");
+    // The Newton tolerance (measured 2.2e-14 for the fluid, 1.0e-10 for the solid).
     for (f, e) in h {
         assert!(
             f.residual_max <= 1e-10,
@@ -80,10 +81,11 @@ fn a_sum_of_a_fluid_and_a_solid_keeps_both_constraints_energy_and_momenta() {
             e.residual_max
         );
     }
-    // The two do not interact: each keeps its own angular momentum.
+    // The two do not interact: each keeps its own angular momentum (round-off: measured
+    // 3.3e-16 for the drop, 7.1e-15 for the square).
     let rel = |a: f64, b: f64| (a - b).abs() / a.abs();
-    assert!(rel(f0.angular_momentum[2], f1.angular_momentum[2]) < 1e-11);
-    assert!(rel(e0.angular_momentum[2], e1.angular_momentum[2]) < 1e-11);
+    assert!(rel(f0.angular_momentum[2], f1.angular_momentum[2]) < 1e-13);
+    assert!(rel(e0.angular_momentum[2], e1.angular_momentum[2]) < 1e-12);
     // One Newton matrix holds both blocks.
     let (rows, _, _) = sim.matrix_stats();
     assert_eq!(rows, sim.system().a.n_constraints() + 36);
