@@ -43,9 +43,10 @@ def test_step_conserves_momentum_and_reports_diagnostics() -> None:
     assert sim.time == pytest.approx(0.02)
     h = sim.diagnostics()
     assert len(h["time"]) == 21
+    # Round-off: measured 1.4e-15 of the momentum and 9.5e-16 of the angular momentum.
     assert np.ptp(h["momentum_x"]) < 1e-12 * abs(h["momentum_x"][0])
-    assert np.ptp(h["angular_momentum_z"]) < 1e-11 * abs(h["angular_momentum_z"][0])
-    assert h["residual_max"].max() <= 1e-10
+    assert np.ptp(h["angular_momentum_z"]) < 1e-13 * abs(h["angular_momentum_z"][0])
+    assert h["residual_max"].max() <= 1e-10  # the Newton tolerance (measured 7.2e-11)
     assert sim.positions.shape == (sim.n_particles, 2)
     assert set(sim.timers()) >= {"neighbor_search", "factorization", "solves", "total"}
 
@@ -204,9 +205,10 @@ def test_three_dimensional_standing_wave_steps() -> None:
     sim.step(5)
     h = sim.diagnostics()
     assert sim.dim == 3
-    assert h["residual_max"].max() <= 1e-10
-    assert np.abs(h["momentum_x"]).max() < 1e-9
-    assert np.abs(h["momentum_z"]).max() < 1e-9
+    assert h["residual_max"].max() <= 1e-10  # the Newton tolerance (measured 4.9e-11)
+    # Round-off: measured 2.3e-15 and 4.8e-15.
+    assert np.abs(h["momentum_x"]).max() < 1e-12
+    assert np.abs(h["momentum_z"]).max() < 1e-12
 
 
 def test_ctrl_c_stops_between_steps_and_keeps_a_good_state() -> None:
@@ -238,9 +240,10 @@ def test_unilateral_free_surface_keeps_density_at_or_below_rest() -> None:
     sim.step(20)
     fluid = sim.kinds == 0
     rho, rho0, lam = sim.density[fluid], sim.rest_density[fluid], sim.pressure[fluid]
-    assert (rho <= rho0 * (1 + 1e-9)).all()
+    # The Newton tolerance on 1 - rho0/rho (1e-10), doubled for rounding: measured 6.3e-13.
+    assert (rho <= rho0 * (1 + 2e-10)).all()
     assert (lam >= 0).all()
-    assert sim.diagnostics()["residual_max"].max() <= 1e-10
+    assert sim.diagnostics()["residual_max"].max() <= 1e-10  # measured 9.9e-11
 
 
 def test_fourth_order_composition_is_available_and_conserves() -> None:
@@ -248,8 +251,8 @@ def test_fourth_order_composition_is_available_and_conserves() -> None:
     assert sim.info()["integrator"] == "yoshida4"
     sim.step(10)
     h = sim.diagnostics()
-    assert h["residual_max"].max() <= 1e-10
-    assert np.abs(h["momentum_x"]).max() < 1e-9
+    assert h["residual_max"].max() <= 1e-10  # the Newton tolerance (measured 7.8e-11)
+    assert np.abs(h["momentum_x"]).max() < 1e-12  # round-off (measured 2.2e-14)
     with pytest.raises(ValueError, match="integrator"):
         standing_wave_simulation(spacing=0.1, dt=4e-3, integrator="euler")
 
@@ -263,10 +266,10 @@ def test_factor_orderings_give_one_trajectory_and_nested_dissection_fills_less()
         sim.step(20)
         info = sim.info()
         assert info["ordering"] == ordering
-        assert sim.diagnostics()["residual_max"].max() <= 1e-10
+        assert sim.diagnostics()["residual_max"].max() <= 1e-10  # measured 7.3e-11
         runs[ordering] = (sim.positions, int(info["factor_nnz"]))
     (q_nd, nnz_nd), (q_amd, nnz_amd) = runs["nested-dissection"], runs["amd"]
-    assert np.abs(q_nd - q_amd).max() < 1e-6 * 0.04
+    assert np.abs(q_nd - q_amd).max() < 7e-11 * 0.04  # measured 2.3e-11 spacings
     assert nnz_nd < nnz_amd
 
 
@@ -277,7 +280,8 @@ def test_time_reversal_retraces_the_trajectory() -> None:
     assert np.abs(sim.positions - q0).max() > 1e-3
     sim.reverse_momenta()
     sim.step(25)
-    assert np.abs(sim.positions - q0).max() < 1e-9
+    # To the Newton tolerance: measured 2.8e-11 m (moved 0.070 m).
+    assert np.abs(sim.positions - q0).max() < 9e-11
 
 
 def test_arrays_of_the_wrong_dtype_are_refused_not_cast() -> None:
@@ -319,10 +323,11 @@ def test_relaxed_still_water_stays_an_order_of_magnitude_quieter_than_the_lattic
         e = sim.diagnostics()["e_kinetic"][1:]
         # means over the first and the last 50 steps, and the maximum
         ke[name] = (e[:50].mean(), e[-50:].mean(), e.max())
-        assert sim.diagnostics()["residual_max"].max() <= 1e-10
-    assert ke["square"][0] < 1e-6  # still at round-off over the first 0.2 s ...
-    assert ke["square"][1] > 10.0  # ... and grown by 1.5 s (measured 49–62 J)
-    # The relaxed set stays at a few joules (measured 3.2–3.8 J at 1.5 s).
+        assert sim.diagnostics()["residual_max"].max() <= 1e-10  # measured 9.96e-11, 6.7e-12
+    assert ke["square"][0] < 1e-12  # still at round-off over the first 0.2 s (3.4e-15 J) ...
+    assert ke["square"][1] > 10.0  # ... and grown by 1.5 s (measured 57.5 J, 63.6 J at most)
+    # The relaxed set stays at a few joules (measured 1.85 J at 1.5 s, 1.95 J at most: 0.032
+    # and 0.034 of the square lattice's).
     assert ke["relaxed"][2] < 0.15 * ke["square"][1]
     assert ke["relaxed"][1] < 0.1 * ke["square"][1]
 
@@ -339,8 +344,8 @@ def test_relaxed_standing_wave_holds_the_water_under_the_initial_surface() -> No
     assert np.all(q[:, 1] > -h)
     sim.step(10)
     d = sim.diagnostics()
-    assert d["residual_max"].max() <= 1e-10
-    assert np.abs(d["momentum_x"]).max() < 1e-9
+    assert d["residual_max"].max() <= 1e-10  # the Newton tolerance (measured 7.1e-11)
+    assert np.abs(d["momentum_x"]).max() < 1e-12  # round-off (measured 1.6e-14)
     with pytest.raises(ValueError, match="lattice"):
         standing_wave_simulation(spacing=dx, dt=4e-3, lattice="hexagonal")
     with pytest.raises(ValueError, match="relax_time"):
@@ -396,10 +401,11 @@ def test_a_single_precision_factor_keeps_the_trajectory_and_resumes_bit_for_bit(
         assert info["single_factor_fallbacks"] == 0
         assert info["single_factorizations"] == (info["factorizations"] if single else 0)
         assert info["factorizations"] > 0
-        assert sim.diagnostics()["residual_max"].max() <= 1e-10
+        assert sim.diagnostics()["residual_max"].max() <= 1e-10  # measured 6.7e-11
         runs[single] = sim
-    # Newton meets the same tolerance either way: one trajectory, far below a spacing.
-    assert np.abs(runs[True].positions - runs[False].positions).max() < 1e-6 * 0.05
+    # Newton meets the same tolerance either way: one trajectory, far below a spacing
+    # (measured 1.6e-11 spacings).
+    assert np.abs(runs[True].positions - runs[False].positions).max() < 5e-11 * 0.05
     # The counters travel with the state, and a resumed run continues bit for bit.
     sim = runs[True]
     state = sim.state()
@@ -540,7 +546,7 @@ def test_solve_precision_and_symbolic_reuse_change_the_cost_not_the_trajectory()
         info = sim.info()
         assert info["single_precision_solves"] is single
         assert info["symbolic_reuse"] == reuse
-        assert sim.diagnostics()["residual_max"].max() <= 1e-10
+        assert sim.diagnostics()["residual_max"].max() <= 1e-10  # measured 9.6e-11
         runs[reuse] = (
             sim.positions,
             int(info["symbolic_analyses"]),
@@ -551,8 +557,9 @@ def test_solve_precision_and_symbolic_reuse_change_the_cost_not_the_trajectory()
     # Without reuse every rebuild is analysed again; with it, about every other one.
     assert analyses0 >= rebuilds0
     assert analyses1 < analyses0
-    # Both meet the constraints to the Newton tolerance: one trajectory, far below dx.
-    assert np.abs(q1 - q0).max() < 1e-6 * 0.1
+    # Both meet the constraints to the Newton tolerance: one trajectory, far below dx (they
+    # agree to round-off: measured 1.4e-14 spacings).
+    assert np.abs(q1 - q0).max() < 1e-12 * 0.1
     with pytest.raises(OverflowError):
         _make(symbolic_reuse=-1)
 
@@ -596,7 +603,8 @@ def test_newton_matrix_is_g_m_inverse_g_transpose_from_finite_differences() -> N
             g[:, 2 * col + k] = c * (make(up).density[fluid] - make(down).density[fluid]) / (2 * h)
     expected = g @ np.diag(np.repeat(1 / masses[fluid], 2)) @ g.T
     assert np.abs(expected).max() > 0
-    np.testing.assert_allclose(a, expected, rtol=0, atol=1e-7 * np.abs(expected).max())
+    # The central difference's own error at h = 1e-6: measured 7.5e-11 of the largest entry.
+    np.testing.assert_allclose(a, expected, rtol=0, atol=2.5e-10 * np.abs(expected).max())
     np.testing.assert_array_equal(a, a.T)
 
 
