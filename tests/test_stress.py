@@ -32,12 +32,15 @@ def test_stress_battery_on_a_coarse_standing_wave(tmp_path: Path) -> None:
     assert (out / "stress.txt").read_text().startswith("hpm-rs stress standing-wave")
     rev = res["reversibility"]
     assert rev["moved_spacings"] > 0.1  # something happened …
-    assert res["reversibility_error"] < 1e-8  # … and was undone
+    # … and was undone, to the Newton tolerance (measured 3.7e-10 spacings, moved 1.35)
+    assert res["reversibility_error"] < 1.1e-9
     en = res["energy_drift"]
     assert en["steps"] == 500 and en["drift_within_spread"]
-    assert en["energy_error_max"] < 1e-2  # of the wave energy, at dt = 4e-3
-    assert en["residual_max"] <= 1e-10
-    assert 1 <= en["newton_iterations_mean"] <= en["newton_iterations_max"] <= 50
+    # of the wave energy, at dt = 4e-3 (measured 3.4e-3)
+    assert en["energy_error_max"] < 1e-2
+    assert en["residual_max"] <= 1e-10  # the Newton tolerance (measured 9.9e-11)
+    # measured: 4.09 on average, 5 at most
+    assert 1 <= en["newton_iterations_mean"] <= en["newton_iterations_max"] <= 15
     dl = res["dt_limit"]
     # a bracket: the limit passed its probe, the first failure just above it did not
     assert 4e-3 <= dl["dt_limit"] < dl["first_failure_dt"]
@@ -94,7 +97,7 @@ def test_stress_runs_on_a_scene_file(tmp_path: Path, capsys: pytest.CaptureFixtu
     assert cli.main(args) == 0
     res = json.loads((out / "stress.json").read_text())
     assert res["parameters"]["dx"] == 0.1 and res["parameters"]["dt"] == 4e-3
-    assert res["reversibility_error"] < 1e-8
+    assert res["reversibility_error"] < 9e-10  # measured 3.0e-10 spacings (moved 0.55)
     bad = tmp_path / "bad.toml"
     bad.write_text("[scene]\nname = 'standing-wave'\nbogus = 1\n")
     assert cli.main(["stress", str(bad), "--out", str(out)]) == 2
