@@ -37,7 +37,8 @@ def _make(**over: object) -> _core.Simulation:
 
 
 def test_step_conserves_momentum_and_reports_diagnostics() -> None:
-    sim = _make(threads=2)
+    # Every step's momenta projected, so every step's diagnostics measured.
+    sim = _make(threads=2, defer_projection=False)
     sim.step(20)
     assert sim.step_count == 20
     assert sim.time == pytest.approx(0.02)
@@ -206,9 +207,11 @@ def test_three_dimensional_standing_wave_steps() -> None:
     h = sim.diagnostics()
     assert sim.dim == 3
     assert h["residual_max"].max() <= 1e-10  # the Newton tolerance (measured 4.9e-11)
-    # Round-off: measured 2.3e-15 and 4.8e-15.
-    assert np.abs(h["momentum_x"]).max() < 1e-12
-    assert np.abs(h["momentum_z"]).max() < 1e-12
+    # Round-off at the measured steps (the first and the last: the deferred projection
+    # leaves the ones between unmeasured): measured 2.3e-15 and 4.8e-15.
+    assert np.isfinite(h["momentum_x"][[0, -1]]).all()
+    assert np.nanmax(np.abs(h["momentum_x"])) < 1e-12
+    assert np.nanmax(np.abs(h["momentum_z"])) < 1e-12
 
 
 def test_ctrl_c_stops_between_steps_and_keeps_a_good_state() -> None:
@@ -252,7 +255,8 @@ def test_fourth_order_composition_is_available_and_conserves() -> None:
     sim.step(10)
     h = sim.diagnostics()
     assert h["residual_max"].max() <= 1e-10  # the Newton tolerance (measured 7.8e-11)
-    assert np.abs(h["momentum_x"]).max() < 1e-12  # round-off (measured 2.2e-14)
+    assert np.isfinite(h["momentum_x"][-1])  # measured at the end of the call
+    assert np.nanmax(np.abs(h["momentum_x"])) < 1e-12  # round-off (measured 2.2e-14)
     with pytest.raises(ValueError, match="integrator"):
         standing_wave_simulation(spacing=0.1, dt=4e-3, integrator="euler")
 
@@ -311,9 +315,11 @@ def test_relaxed_still_water_stays_an_order_of_magnitude_quieter_than_the_lattic
     # 1.5 s. Kinetic-damping relaxation settles the particles into a much quieter state
     # (not a strictly stable one: its residual motion still grows about threefold here).
     dx, dt = 0.1, 4e-3
-    square = standing_wave_simulation(spacing=dx, dt=dt, amplitude=0.0, threads=1)
+    # Every step's kinetic energy measured: the projection at every step.
+    every = {"projection": "every-step"}
+    square = standing_wave_simulation(spacing=dx, dt=dt, amplitude=0.0, threads=1, **every)
     relaxed = standing_wave_simulation(
-        spacing=dx, dt=dt, amplitude=0.0, threads=1, lattice="relaxed", relax_time=2.0
+        spacing=dx, dt=dt, amplitude=0.0, threads=1, lattice="relaxed", relax_time=2.0, **every
     )
     assert relaxed.n_fluid == square.n_fluid
     assert relaxed.kinetic_energy() == 0.0
@@ -345,7 +351,8 @@ def test_relaxed_standing_wave_holds_the_water_under_the_initial_surface() -> No
     sim.step(10)
     d = sim.diagnostics()
     assert d["residual_max"].max() <= 1e-10  # the Newton tolerance (measured 7.1e-11)
-    assert np.abs(d["momentum_x"]).max() < 1e-12  # round-off (measured 1.6e-14)
+    assert np.isfinite(d["momentum_x"][-1])
+    assert np.nanmax(np.abs(d["momentum_x"])) < 1e-12  # round-off (measured 1.6e-14)
     with pytest.raises(ValueError, match="lattice"):
         standing_wave_simulation(spacing=dx, dt=4e-3, lattice="hexagonal")
     with pytest.raises(ValueError, match="relax_time"):
@@ -663,3 +670,42 @@ def test_every_front_takes_the_cores_one_set_of_solver_defaults() -> None:
     assert info["skin"] == standing_wave.DEFAULTS["skin"]
     dam = scenes.dam_break_simulation(width=0.1, spacing=0.05).info()
     assert dam["free_surface"] == dam_break.DEFAULTS["free_surface"] == "unilateral"
+
+
+def test_the_deferred_projection_moves_the_particles_as_rattle_does() -> None:
+    # The SHAKE form (Leimkuhler & Skeel 1994): skipping the momentum projection inside a
+    # step(n) call leaves RATTLE's positions; the projection at the call's end gives its
+    # momenta and energies. 100 steps at dx 0.05 against the projection at every step:
+    # positions within 7.1e-9 m (1.4e-7 spacings, the Newton tolerance grown by the
+    # particles' chaos), the energy at the end within 3.9e-8 J of 1.1e4 J.
+    runs = {}
+    for projection in ("every-step", "deferred"):
+        sim = standing_wave_simulation(spacing=0.05, dt=2e-3, projection=projection, threads=2)
+        assert sim.info()["defer_projection"] is (projection == "deferred")
+        sim.step(100)
+        runs[projection] = sim
+    every, deferred = runs["every-step"], runs["deferred"]
+    assert np.abs(every.positions - deferred.positions).max() < 2e-8
+    assert np.abs(every.velocities - deferred.velocities).max() < 1e-6  # measured 2.1e-7
+    e_every, e_deferred = every.diagnostics()["e_total"], deferred.diagnostics()["e_total"]
+    assert abs(e_every[-1] - e_deferred[-1]) < 1e-6 * abs(e_every[-1])
+    # Inside the call nothing is measured; at its ends everything is.
+    assert np.isnan(e_deferred[1:-1]).all() and np.isfinite(e_deferred[[0, -1]]).all()
+    assert np.isfinite(e_every).all()
+    # Fewer linear solves: the projection's are gone (measured 375 against 558).
+    assert (
+        deferred.diagnostics()["solver_iterations"].sum()
+        < 0.8 * every.diagnostics()["solver_iterations"].sum()
+    )
+    # A state saved between calls carries the projection it still owes, if any, and its
+    # continuation is the same as the uninterrupted run's.
+    sim = standing_wave_simulation(spacing=0.05, dt=2e-3, threads=2, projection="deferred")
+    sim.step(10)
+    state = sim.state()
+    assert float(state["deferred_dt"]) == 0.0  # the call's end projected the momenta
+    twin = standing_wave_simulation(spacing=0.05, dt=2e-3, threads=1, projection="deferred")
+    twin.load_state(state)
+    sim.step(7)
+    twin.step(7)
+    assert np.array_equal(sim.positions, twin.positions)
+    assert np.array_equal(sim.velocities, twin.velocities)

@@ -26,8 +26,12 @@ def _sim(dt: float = 2e-3, threads: int = 1) -> object:
 
 
 def test_state_round_trip_continues_bit_for_bit() -> None:
+    # The same calls (12 steps, then 18): the state between them is all a run needs. (With
+    # the deferred projection, where a call ends is where the momenta are projected, so
+    # other splits agree to round-off, not bit for bit.)
     a = _sim(threads=2)
-    a.step(30)
+    a.step(12)
+    a.step(18)
     b = _sim(threads=1)
     b.step(12)
     state = b.state()

@@ -47,6 +47,10 @@ class Simulation:
     ``refactor_newton``: keep the Cholesky factor across steps until a step needs more
     Newton iterations than this (or 12 projection iterations, or the factor is 200 steps
     old); 0 refactorises at ``q^{n+1}`` after every step.
+    ``defer_projection``: within ``step(n)``, skip the momentum projection of the steps
+    before the last (the SHAKE form: RATTLE's positions, fewer solves); the momenta are
+    RATTLE's after every ``step`` call, and the skipped steps' diagnostics hold NaN
+    energies and momenta. Not applied in the unilateral modes.
     Solver options left as ``None`` take the core's one set of defaults (``info()`` shows
     them): tolerance 1e-10, max_newton 50, cholesky, nested-dissection, rattle,
     symbolic_reuse 1, single-precision solves and factorisation, refactor_newton 0 — the
@@ -86,6 +90,7 @@ class Simulation:
         single_precision_solves: bool | None = None,
         single_precision_factor: bool | None = None,
         refactor_newton: int | None = None,
+        defer_projection: bool | None = None,
     ) -> None: ...
     @property
     def dim(self) -> int: ...
@@ -218,6 +223,7 @@ class ElasticSimulation:
         exact_newton_after: int | None = None,
         integrator: str | None = None,
         anderson: int | None = None,
+        defer_projection: bool | None = None,
         threads: int = 0,
     ) -> None: ...
     @property

@@ -108,6 +108,13 @@ class FluidOptions:
         "keep the Cholesky factor until a step needs more Newton iterations than this "
         "(0: refactorise after every step)",
     )
+    projection: str = _opt(
+        "deferred" if _CORE["defer_projection"] else "every-step",
+        "momentum projection: 'deferred' projects only where the run samples, checkpoints or "
+        "ends (the SHAKE form: RATTLE's positions with fewer solves), 'every-step' at every "
+        "step (per-step energies)",
+        choices=("deferred", "every-step"),
+    )
     skin: float = _opt(
         0.3,
         "Verlet skin of the neighbour lists, in support radii; a step may move a particle "
@@ -128,7 +135,12 @@ class FluidOptions:
 
     def core_kwargs(self) -> dict[str, Any]:
         """Keyword arguments of :class:`hpm_rs.Simulation`."""
-        kw = {f.name: getattr(self, f.name) for f in fields(self) if f.name != "solve_precision"}
+        kw = {
+            f.name: getattr(self, f.name)
+            for f in fields(self)
+            if f.name not in ("solve_precision", "projection")
+        }
+        kw["defer_projection"] = self.projection == "deferred"
         kw["single_precision_solves"] = self.solve_precision != "double"
         kw["single_precision_factor"] = self.solve_precision == "single-factor"
         return kw

@@ -109,7 +109,10 @@ def energy_drift(spec: SceneSpec, params: dict[str, Any], t_end: float) -> dict[
     scale = energy_scale(spec, sim, params)
     n = max(1, round(t_end / float(sim.dt)))
     t0 = time.perf_counter()
-    sim.step(n)
+    # One step per call: every step's momenta projected, so every step's energy measured
+    # (a deferred projection leaves the steps inside a call unmeasured).
+    for _ in range(n):
+        sim.step(1)
     wall = time.perf_counter() - t0
     h = {k: np.asarray(v, dtype=np.float64) for k, v in sim.diagnostics().items()}
     t, e = h["time"], (h["e_total"] - h["e_total"][0]) / scale
@@ -145,7 +148,8 @@ def _probe(
         sim = spec.build(p)
         scale = energy_scale(spec, sim, p)
         e0 = float(sim.last_diagnostics()["e_total"])
-        sim.step(max(1, round(t_probe / dt)))
+        for _ in range(max(1, round(t_probe / dt))):
+            sim.step(1)  # every step's energy measured
     except (_core.SimulationError, ValueError) as exc:
         return False, describe(exc)
     e = np.asarray(sim.diagnostics()["e_total"], dtype=np.float64)

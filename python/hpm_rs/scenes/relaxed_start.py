@@ -107,6 +107,7 @@ SOLVER_ONLY_KEYS = frozenset(
         "solve_precision",
         "refactor_newton",
         "skin",
+        "projection",
     }
 )
 """Parameters of a relaxed set that ``relaxed_from`` may differ in: the solver's costs and

@@ -96,7 +96,9 @@ fn a_coupled_run_does_not_depend_on_the_thread_count_and_resumes_bit_for_bit() {
     for integrator in [Integrator::Rattle, Integrator::Yoshida4] {
         let mut one = coupled(1, integrator);
         let mut two = coupled(2, integrator);
-        one.advance(40).unwrap();
+        // The same calls on both (where a call ends, the deferred projection is made).
+        one.advance(20).unwrap();
+        one.advance(20).unwrap();
         two.advance(20).unwrap();
         let saved = two.checkpoint_with(0, Vec::new());
         two.advance(20).unwrap();

@@ -108,6 +108,9 @@ pub(crate) fn build<const D: usize>(
     if let Some(v) = config.refactor_newton {
         o.refactor_newton = v;
     }
+    if let Some(v) = config.defer_projection {
+        o.defer_projection = v;
+    }
     let input = ParticleInput {
         positions: q,
         velocities: v,
@@ -139,4 +142,5 @@ pub(crate) struct ConfigArgs {
     pub(crate) single_precision_solves: Option<bool>,
     pub(crate) single_precision_factor: Option<bool>,
     pub(crate) refactor_newton: Option<u32>,
+    pub(crate) defer_projection: Option<bool>,
 }

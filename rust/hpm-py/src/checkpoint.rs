@@ -38,6 +38,9 @@ pub(crate) fn state_dict<'py, const D: usize>(
     d.set_item("double_factor_retries", c.double_factor_retries)?;
     d.set_item("symbolic_analyses", c.symbolic_analyses)?;
     d.set_item("refactor_due", c.refactor_due)?;
+    // 0: the momenta are RATTLE's at this step; otherwise the step whose projection is
+    // still deferred.
+    d.set_item("deferred_dt", c.deferred_dt.unwrap_or(0.0))?;
     if let Some(f) = &c.factor {
         d.set_item("factor_pattern_positions", vec2d(py, &f.pattern_positions)?)?;
         d.set_item("factor_positions", vec2d(py, &f.factor_positions)?)?;
@@ -161,5 +164,10 @@ pub(crate) fn checkpoint_from<const D: usize>(
         symbolic_analyses: state_scalar(state, "symbolic_analyses", "int")?,
         refactor_due: state_scalar(state, "refactor_due", "bool")?,
         factor,
+        deferred_dt: if has_item(state, "deferred_dt") {
+            Some(state_scalar::<f64>(state, "deferred_dt", "float")?).filter(|h| *h != 0.0)
+        } else {
+            None
+        },
     })
 }

@@ -42,6 +42,7 @@ struct Args {
     exact_newton_after: Option<usize>,
     integrator: Option<Integrator>,
     anderson: Option<usize>,
+    defer_projection: Option<bool>,
     threads: usize,
 }
 
@@ -75,6 +76,7 @@ fn build<const D: usize>(
     o.exact_newton_after = a.exact_newton_after.unwrap_or(o.exact_newton_after);
     o.integrator = a.integrator.unwrap_or(o.integrator);
     o.anderson = a.anderson.unwrap_or(o.anderson);
+    o.defer_projection = a.defer_projection.unwrap_or(o.defer_projection);
     cfg.threads = a.threads;
     for (w, (normal, offset)) in a.walls.into_iter().enumerate() {
         if normal.len() != D {
@@ -132,6 +134,7 @@ fn state_dict<'py, const D: usize>(py: Python<'py>, sim: &Core<D>) -> PyResult<B
     d.set_item("pressure_prev", s.pressure_prev.clone().into_pyarray(py))?;
     d.set_item("step_count", s.step)?;
     d.set_item("time", s.time)?;
+    d.set_item("deferred_dt", sim.deferred_dt().unwrap_or(0.0))?;
     Ok(d)
 }
 
@@ -175,7 +178,14 @@ fn load<const D: usize>(sim: &mut Core<D>, d: &Bound<'_, PyDict>) -> PyResult<()
         step: get("step_count")?.extract()?,
         time: get("time")?.extract()?,
     };
-    sim.load_state(state).map_err(to_py)
+    sim.load_state(state).map_err(to_py)?;
+    // A deferred projection (0: none) is restored with the state it belongs to.
+    let deferred: f64 = match d.get_item("deferred_dt")? {
+        Some(v) => v.extract()?,
+        None => 0.0,
+    };
+    sim.set_deferred_dt(Some(deferred));
+    Ok(())
 }
 
 crate::engine::engine_class!(ElasticSimulation {
@@ -185,7 +195,7 @@ crate::engine::engine_class!(ElasticSimulation {
         density, youngs_modulus, poisson_ratio, body=None, prescribed=None, gravity=None,
         support=2.5, kernel="wendland_c2".to_string(), hourglass=0.1, contact_stiffness=None,
         contact_distance=1.0, walls=None, tolerance=None, max_newton=None, exact_newton_after=None,
-        integrator=None, anderson=None, threads=0
+        integrator=None, anderson=None, defer_projection=None, threads=0
     ))]
     #[allow(clippy::too_many_arguments)]
     fn new(
@@ -212,6 +222,7 @@ crate::engine::engine_class!(ElasticSimulation {
         exact_newton_after: Option<usize>,
         integrator: Option<String>,
         anderson: Option<usize>,
+        defer_projection: Option<bool>,
         threads: usize,
     ) -> PyResult<Self> {
         let (positions, velocities, masses) = particles(positions, velocities, masses)?;
@@ -259,6 +270,7 @@ crate::engine::engine_class!(ElasticSimulation {
                 .transpose()
                 .map_err(to_py)?,
             anderson,
+            defer_projection,
             threads,
         };
         let inner = match shape.get(1) {

@@ -215,6 +215,7 @@ pub(crate) fn set_solver_options(d: &Bound<'_, PyDict>, o: &SolverOptions) -> Py
     d.set_item("integrator", o.integrator.name())?;
     d.set_item("anderson", o.anderson)?;
     d.set_item("exact_newton_after", o.exact_newton_after)?;
+    d.set_item("defer_projection", o.defer_projection)?;
     Ok(())
 }
 
@@ -224,8 +225,10 @@ pub(crate) fn step<S: ConstrainedSystem<D>, const D: usize>(
     s: &mut Engine<S, D>,
     n: u64,
 ) -> PyResult<()> {
-    for _ in 0..n {
-        py.detach(|| s.step_once()).map_err(to_py)?;
+    for k in 0..n {
+        py.detach(|| s.advance_one(k + 1 == n)).map_err(to_py)?;
+        // Interrupted between steps, a deferred projection stays deferred: the state (and a
+        // checkpoint of it) then continues exactly as the uninterrupted run.
         py.check_signals()?;
     }
     Ok(())

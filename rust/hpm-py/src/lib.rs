@@ -193,7 +193,7 @@ crate::engine::engine_class!(Simulation {
         ordering=None, core_radius=0.0, core_pressure=0.0,
         core_shape="cusp".to_string(),
         symbolic_reuse=None, single_precision_solves=None, single_precision_factor=None,
-        refactor_newton=None
+        refactor_newton=None, defer_projection=None
     ))]
     #[allow(clippy::too_many_arguments)]
     fn new(
@@ -228,6 +228,7 @@ crate::engine::engine_class!(Simulation {
         single_precision_solves: Option<bool>,
         single_precision_factor: Option<bool>,
         refactor_newton: Option<u32>,
+        defer_projection: Option<bool>,
     ) -> PyResult<Self> {
         let (positions, velocities, masses) = engine::particles(positions, velocities, masses)?;
         let kinds: PyArrayLike1<'_, i64, AllowTypeChange> =
@@ -285,6 +286,7 @@ crate::engine::engine_class!(Simulation {
             single_precision_solves,
             single_precision_factor,
             refactor_newton,
+            defer_projection,
         };
         let walls = planar_walls.unwrap_or_default();
         macro_rules! build_dim {

@@ -476,7 +476,9 @@ mod tests {
             [false, false],
         )
         .unwrap();
-        let err = NeighborList::build(&q, 2, &dom, 0.025).unwrap_err().to_string();
+        let err = NeighborList::build(&q, 2, &dom, 0.025)
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("too many cells"), "{err}");
         // A cloud with a splash particle a few metres off is still fine.
         let mut q: Vec<Vector<2>> = (0..400)

@@ -63,6 +63,8 @@ impl<S: ConstrainedSystem<D>, const D: usize> Engine<S, D> {
             return invalid(format!("cannot load state: {e}"));
         }
         self.solver.mark_due();
+        // Its momenta are integer-time ones (a restored deferred projection is set after).
+        self.set_deferred_dt(None);
         Ok(())
     }
 
@@ -78,6 +80,9 @@ impl<S: ConstrainedSystem<D>, const D: usize> Engine<S, D> {
     /// Replaces every momentum by `f(p)`; the warm starts of the multipliers lose their
     /// trend (the last two values are made equal).
     pub fn set_momenta(&mut self, f: impl Fn(Vector<D>) -> Vector<D>) {
+        // The momenta a caller sees and changes are integer-time ones. (A deferred
+        // projection that cannot be made leaves the momenta as they are.)
+        let _ = self.finalize();
         let s = &mut self.state;
         for p in s.p.iter_mut() {
             *p = f(*p);

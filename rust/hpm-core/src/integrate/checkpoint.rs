@@ -66,6 +66,10 @@ pub struct Checkpoint<const D: usize> {
     pub symbolic_analyses: u64,
     pub refactor_due: bool,
     pub factor: Option<FactorCheckpoint<D>>,
+    /// The step of a momentum projection still deferred (the SHAKE form): `momenta` then
+    /// hold `p^{n−1/2} + h/2 F(qⁿ)`, and the run continues from them as the uninterrupted
+    /// one would.
+    pub deferred_dt: Option<f64>,
 }
 
 impl<S: ConstrainedSystem<D>, const D: usize> Engine<S, D> {
@@ -110,6 +114,7 @@ impl<S: ConstrainedSystem<D>, const D: usize> Engine<S, D> {
             symbolic_analyses: c.symbolic_analyses,
             refactor_due: self.solver.is_due(),
             factor,
+            deferred_dt: self.deferred_dt(),
         }
     }
 
@@ -234,6 +239,7 @@ impl<S: ConstrainedSystem<D>, const D: usize> Engine<S, D> {
         } else {
             FactorState::Kept
         };
+        self.set_deferred_dt(c.deferred_dt);
         self.clear_history();
         Ok(())
     }

@@ -64,6 +64,9 @@ pub struct Engine<S: ConstrainedSystem<D>, const D: usize> {
     pub(crate) pool: Arc<rayon::ThreadPool>,
     pub(crate) history: Vec<S::Diagnostics>,
     pub(crate) timers: PhaseTimers,
+    /// The step of the last stage when its momentum projection was deferred (the SHAKE
+    /// form): `state.p` then holds `p^{n−1/2} + h/2 F(qⁿ)`, not yet tangent.
+    pending_h: Option<f64>,
 }
 
 fn mask(active: &[bool], b: &mut [f64]) {
@@ -123,6 +126,7 @@ impl<S: ConstrainedSystem<D>, const D: usize> Engine<S, D> {
             pool: pool.clone(),
             history: Vec::new(),
             timers: PhaseTimers::default(),
+            pending_h: None,
         };
         pool.install(|| engine.initialise())?;
         Ok(engine)
@@ -201,29 +205,136 @@ impl<S: ConstrainedSystem<D>, const D: usize> Engine<S, D> {
     }
 
     /// Advances `n` steps; stops at the first error with the state of the last good step.
+    ///
+    /// With [`SolverOptions::defer_projection`] (and a system whose projection cannot
+    /// change its active set) the steps before the last skip the momentum projection:
+    /// RATTLE and SHAKE give the same positions (Leimkuhler & Skeel 1994), because the
+    /// projection's multiplier only adds to the next stage's in the same direction
+    /// `Gᵀ(q)`. The momenta are projected at the end (or at the last good state when a
+    /// step fails), so between calls the state is RATTLE's at an integer time; the skipped
+    /// steps' diagnostics carry no energies or momenta (NaN).
     pub fn advance(&mut self, n: u64) -> Result<()> {
-        for _ in 0..n {
-            self.step_once()?;
+        for k in 0..n {
+            self.advance_one(k + 1 == n)?;
         }
         Ok(())
     }
 
+    /// One step of an [`Engine::advance`]: its projection deferred unless it is the `last`
+    /// (then the momenta are RATTLE's at its end). A step that fails leaves the last good
+    /// state with its momenta projected.
+    pub fn advance_one(&mut self, last: bool) -> Result<()> {
+        let defer = !last
+            && self.options.defer_projection
+            && self.system.n_constraints() > 0
+            && !self.system.unilateral();
+        match self.step_with(defer) {
+            Ok(()) if defer => Ok(()),
+            Ok(()) => self.finalize(),
+            Err(e) => {
+                // The last good state gets its momenta projected like any other end.
+                let _ = self.finalize();
+                Err(e)
+            }
+        }
+    }
+
     /// One step: one stage, or the composition's three.
     pub fn step_once(&mut self) -> Result<()> {
+        self.finalize()?;
+        self.step_with(false)
+    }
+
+    /// The step of the projection a deferred step left pending (see [`Engine::advance`]).
+    pub fn deferred_dt(&self) -> Option<f64> {
+        self.pending_h
+    }
+
+    /// Marks the state's momenta as deferred by a step of `h` (a restored checkpoint's).
+    pub fn set_deferred_dt(&mut self, h: Option<f64>) {
+        self.pending_h = h.filter(|h| h.is_finite() && *h != 0.0);
+    }
+
+    /// The deferred momentum projection, if a step left one (see [`Engine::advance`]):
+    /// `pⁿ = p̃ − h/2 G(qⁿ)ᵀ μ` with `μ` making `pⁿ` tangent, as RATTLE's last half kick.
+    pub fn finalize(&mut self) -> Result<()> {
+        let Some(h) = self.pending_h.take() else {
+            return Ok(());
+        };
+        let pool = self.pool.clone();
+        pool.install(|| {
+            let nc = self.system.n_constraints();
+            self.stage_dt = h;
+            self.resize_work();
+            let result = (|| {
+                self.ensure_factor(At::Current)?;
+                let mut mu = std::mem::take(&mut self.work.mu);
+                for i in 0..nc {
+                    mu[i] = 2.0 * self.state.pressure[i] - self.state.pressure_prev[i];
+                }
+                {
+                    let sys = &self.system;
+                    let mass = sys.masses();
+                    let w = &mut self.work;
+                    let p = &self.state.p;
+                    w.velocity
+                        .par_iter_mut()
+                        .enumerate()
+                        .for_each(|(i, v)| *v = p[i] / mass[i]);
+                    sys.gradient_times(At::Current, &w.velocity, &mut w.rhs);
+                    w.rhs.iter_mut().for_each(|r| *r *= 2.0 / h);
+                }
+                let rhs = std::mem::take(&mut self.work.rhs);
+                let res = self.projection_solve(At::Current, &rhs, &mut mu);
+                self.work.rhs = rhs;
+                if let Err(e) = res {
+                    self.work.mu = mu;
+                    return Err(e);
+                }
+                {
+                    let sys = &self.system;
+                    let w = &mut self.work;
+                    sys.gradient_transpose(At::Current, &mu, &mut w.force);
+                    let force = &w.force;
+                    self.state
+                        .p
+                        .par_iter_mut()
+                        .enumerate()
+                        .for_each(|(i, p)| *p -= force[i] * (0.5 * h));
+                }
+                let s = &mut self.state;
+                std::mem::swap(&mut s.pressure_prev, &mut s.pressure);
+                s.pressure.copy_from_slice(&mu);
+                self.work.mu = mu;
+                Ok(())
+            })();
+            self.stage_dt = self.dt;
+            result
+        })
+    }
+
+    /// One step, its projection deferred when `defer`.
+    fn step_with(&mut self, defer: bool) -> Result<()> {
         let pool = self.pool.clone();
         let t0 = Instant::now();
         let dt = self.dt;
         let weights = self.options.integrator.weights();
-        let saved = (weights.len() > 1).then(|| self.state.clone());
+        let saved = (weights.len() > 1).then(|| (self.state.clone(), self.pending_h));
         // Reused buffer: the active set to fall back to if the step fails.
         let mut saved_active = std::mem::take(&mut self.work.saved_active);
         saved_active.clear();
         saved_active.extend_from_slice(&self.state.active);
         let mut total = StepCounts::default();
         let mut out = Ok(());
-        for &w in weights {
+        let mut deferred = false;
+        for (k, &w) in weights.iter().enumerate() {
             self.stage_dt = w * dt;
-            let outcome = pool.install(|| self.stage());
+            // Within a composition the stages before the last defer as well.
+            let stage_defers = self.options.defer_projection
+                && self.system.n_constraints() > 0
+                && !self.system.unilateral()
+                && (defer || k + 1 < weights.len());
+            let outcome = pool.install(|| self.stage(stage_defers));
             // A factor made in double precision for a retry and not replaced at the end of
             // the stage is made again in the configured precision before the next one, as
             // a run resumed from this state would.
@@ -237,6 +348,7 @@ impl<S: ConstrainedSystem<D>, const D: usize> Engine<S, D> {
                     total.solver += st.solver;
                     total.sweeps += st.sweeps;
                     total.rebuilt |= st.rebuilt;
+                    deferred = st.deferred;
                 }
                 Err(e) => {
                     out = Err(e);
@@ -251,6 +363,7 @@ impl<S: ConstrainedSystem<D>, const D: usize> Engine<S, D> {
                 self.state.time = self.state.step as f64 * dt;
                 let t1 = Instant::now();
                 let residual = self.system.residual_stats(&self.state.active);
+                total.deferred = deferred;
                 let d = self.system.diagnose(&self.state, residual, total);
                 self.history.push(d);
                 self.timers.diagnostics += t1.elapsed().as_secs_f64();
@@ -258,7 +371,8 @@ impl<S: ConstrainedSystem<D>, const D: usize> Engine<S, D> {
             Err(_) => {
                 // Last good state. A single stage commits nothing before it succeeds; a
                 // composition may have committed earlier stages.
-                if let Some(state) = saved {
+                if let Some((state, pending)) = saved {
+                    self.pending_h = pending;
                     pool.install(|| self.restore_state(state))?;
                 } else if self.state.active != saved_active {
                     self.state.active.copy_from_slice(&saved_active);
@@ -330,10 +444,10 @@ impl<S: ConstrainedSystem<D>, const D: usize> Engine<S, D> {
 
     /// One stage, redone (at most twice) when the lists or the factor were the cause of a
     /// failure.
-    fn stage(&mut self) -> Result<StepCounts> {
+    fn stage(&mut self, defer: bool) -> Result<StepCounts> {
         let mut attempt = 0;
         loop {
-            if let Some(counts) = self.stage_attempt(attempt)? {
+            if let Some(counts) = self.stage_attempt(attempt, defer)? {
                 return Ok(counts);
             }
             attempt += 1;
@@ -341,7 +455,7 @@ impl<S: ConstrainedSystem<D>, const D: usize> Engine<S, D> {
     }
 
     /// One try at a stage: `None` when it must be redone.
-    fn stage_attempt(&mut self, attempt: u32) -> Result<Option<StepCounts>> {
+    fn stage_attempt(&mut self, attempt: u32, defer: bool) -> Result<Option<StepCounts>> {
         let nm = self.system.n_mobile();
         let nc = self.system.n_constraints();
         let h = self.stage_dt;
@@ -454,6 +568,9 @@ impl<S: ConstrainedSystem<D>, const D: usize> Engine<S, D> {
                 self.work.lambda = lambda;
                 return Err(e);
             }
+        }
+        if defer {
+            return Ok(Some(self.commit_deferred(lambda, counts, rebuilt)?));
         }
         let mut refactored_at_new = false;
         let mut projection_sweeps = 1;
@@ -600,11 +717,76 @@ impl<S: ConstrainedSystem<D>, const D: usize> Engine<S, D> {
                 }
             }
         }
+        self.pending_h = None;
         Ok(Some(StepCounts {
             newton: counts.newton,
             solver: counts.solver + projection_iterations,
             sweeps: counts.sweeps + projection_sweeps - 1,
             rebuilt,
+            deferred: false,
         }))
+    }
+
+    /// The end of a stage whose projection is deferred (the SHAKE form): `p̃^{n+1} =
+    /// p^{n+1/2} + h/2 F(q^{n+1})` is kept for the next stage's kick, whose Newton
+    /// multiplier then absorbs the projection's.
+    fn commit_deferred(
+        &mut self,
+        lambda: Vec<f64>,
+        counts: NewtonCounts,
+        rebuilt: bool,
+    ) -> Result<StepCounts> {
+        let nm = self.system.n_mobile();
+        let h = self.stage_dt;
+        {
+            let sys = &self.system;
+            let w = &mut self.work;
+            let p_half = &w.p_half;
+            timed(&mut self.timers.kicks, || {
+                w.p_new.par_iter_mut().enumerate().for_each(|(i, pn)| {
+                    *pn = sys.half_kick(At::New, i, &p_half[i], h);
+                });
+            });
+        }
+        let finite = self
+            .work
+            .p_new
+            .iter()
+            .all(|p| p.iter().all(|c| c.is_finite()))
+            && self.work.q_new[..nm]
+                .iter()
+                .all(|q| q.iter().all(|c| c.is_finite()));
+        if !finite {
+            self.work.lambda = lambda;
+            return Err(HpmError::NonFinite {
+                step: self.state.step + 1,
+                what: "positions or momenta".into(),
+            });
+        }
+        let s = &mut self.state;
+        for i in 0..nm {
+            s.q[i] = self.system.wrap(self.work.q_new[i]);
+        }
+        std::mem::swap(&mut s.p, &mut self.work.p_new);
+        std::mem::swap(&mut s.lambda_half_prev, &mut s.lambda_half);
+        s.lambda_half.copy_from_slice(&lambda);
+        self.work.lambda = lambda;
+        self.system.commit();
+        self.pending_h = Some(h);
+        // The next stage's Newton runs at q^{n+1}: a factor made there, unless the lag
+        // policy keeps this one.
+        if let Some(age) = self.solver.age_factor() {
+            if counts.newton > self.options.refactor_newton || age >= self.options.refactor_max_age
+            {
+                self.solver.mark_due();
+            }
+        }
+        Ok(StepCounts {
+            newton: counts.newton,
+            solver: counts.solver,
+            sweeps: counts.sweeps,
+            rebuilt,
+            deferred: true,
+        })
     }
 }

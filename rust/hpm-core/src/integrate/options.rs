@@ -83,6 +83,11 @@ pub struct SolverOptions {
     pub anderson: usize,
     /// Newton iterations after which the exact (nonsymmetric) Jacobian is used.
     pub exact_newton_after: usize,
+    /// Skip the momentum projection on the steps of an `advance(n)` before its last (the
+    /// SHAKE form: the same positions, fewer solves); not where the projection may change
+    /// a unilateral active set. Off by default: the skipped steps' energies and momenta
+    /// are not measured, and its gain is measured in `docs/results.md`.
+    pub defer_projection: bool,
 }
 
 impl Default for SolverOptions {
@@ -104,6 +109,7 @@ impl Default for SolverOptions {
             integrator: Integrator::Rattle,
             anderson: 4,
             exact_newton_after: 10,
+            defer_projection: false,
         }
     }
 }

@@ -38,6 +38,9 @@ pub struct StepCounts {
     pub solver: u32,
     pub sweeps: u32,
     pub rebuilt: bool,
+    /// Whether the step's momentum projection was deferred (the SHAKE form): its energies
+    /// and momenta are then not measured.
+    pub deferred: bool,
 }
 
 /// A discrete Lagrangian with holonomic (possibly unilateral) constraints.

@@ -361,6 +361,12 @@ impl<const D: usize> ConstrainedSystem<D> for ElasticSystem<D> {
             ek += 0.5 * p.norm_squared() / m;
             accumulate_momenta(&state.q[k], &p, &mut mom, &mut ang);
         }
+        if counts.deferred {
+            // p holds p^{n−1/2} + h/2 F, not pⁿ: nothing measured from it.
+            ek = f64::NAN;
+            mom = [f64::NAN; 3];
+            ang = [f64::NAN; 3];
+        }
         let work = &self.current.work;
         let e = work.energies;
         let min_j = work

@@ -278,6 +278,12 @@ impl<const D: usize> ConstrainedSystem<D> for FluidSystem<D> {
         for e in &self.geom.core_energy {
             ep += e;
         }
+        if counts.deferred {
+            // p holds p^{n−1/2} + h/2 F, not pⁿ: nothing measured from it.
+            ek = f64::NAN;
+            mom = [f64::NAN; 3];
+            ang = [f64::NAN; 3];
+        }
         StepDiagnostics {
             step: state.step,
             time: state.time,
