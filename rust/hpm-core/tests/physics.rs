@@ -741,6 +741,43 @@ fn newton_failure_names_the_step_and_keeps_the_last_good_state() {
 }
 
 #[test]
+fn a_composition_that_fails_in_a_later_stage_is_rolled_back() {
+    // Yoshida-4 commits its first stage before the second (of weight −1.70 dt) runs; when
+    // a later stage fails, the engine must put back the state from before the step.
+    let scene = StandingWave {
+        spacing: 0.1,
+        ..Default::default()
+    };
+    let mut rolled_back = 0;
+    for max_newton in [2usize, 3, 4] {
+        let (input, domain) = scene.build::<2>().unwrap();
+        let mut cfg = Config::<2>::new(0.1, 4e-3);
+        cfg.physics.gravity[1] = -9.81;
+        cfg.solver.integrator = hpm_core::Integrator::Yoshida4;
+        cfg.solver.max_newton = max_newton;
+        cfg.solver.tolerance = 1e-13;
+        let mut sim = Simulation::new(input, domain, cfg).unwrap();
+        for _ in 0..20 {
+            let before = sim.state().clone();
+            let factorizations = sim.factorizations();
+            if sim.step_once().is_err() {
+                assert_eq!(sim.state(), &before, "max_newton {max_newton}");
+                // A stage before the failing one ran (it factorised).
+                if sim.factorizations() > factorizations + 1 {
+                    rolled_back += 1;
+                }
+                break;
+            }
+        }
+    }
+    // Measured: the failure came after a committed stage in all three set-ups.
+    assert!(
+        rolled_back >= 1,
+        "no failure after a committed stage: the test tests nothing"
+    );
+}
+
+#[test]
 fn bad_input_is_rejected_with_named_errors() {
     let ok = || spinning_drop(3, 0.1);
     let cfg = || Config::<2>::new(0.1, 1e-3);
