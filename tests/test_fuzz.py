@@ -5,8 +5,9 @@ interpreter, panic across the FFI boundary (``pyo3_runtime.PanicException`` deri
 ``BaseException`` and would escape these ``except`` clauses), hang, or corrupt a running
 simulation.
 
-The CI runs 150 examples per property; ``HPM_FUZZ_EXAMPLES=3400`` runs the campaign
-reported in the closing notes (four properties, 13,600 inputs).
+The CI runs 150 examples of each API property and 2,000 mangled scene files;
+``HPM_FUZZ_EXAMPLES=3400`` and ``HPM_FUZZ_SCENES=…`` run the campaigns
+(``benches/fuzz_files.sh``, ``docs/robustness.md``).
 """
 
 from __future__ import annotations
@@ -447,7 +448,15 @@ def scene_texts(draw: Any) -> str:
     return "\n".join(lines) + "\n"
 
 
-@FUZZ
+SCENE_EXAMPLES = int(os.environ.get("HPM_FUZZ_SCENES", "2000"))
+
+
+@settings(
+    max_examples=SCENE_EXAMPLES,
+    deadline=None,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
+    derandomize=SCENE_EXAMPLES <= 2000,  # CI: the same examples every run
+)
 @given(text=scene_texts())
 def test_the_scene_loader_names_every_problem(text: str, tmp_path_factory: Any) -> None:
     from hpm_rs.scenes import SceneFileError, load_scene

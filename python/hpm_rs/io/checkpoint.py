@@ -92,8 +92,12 @@ def load_checkpoint(path: Path) -> dict[str, Any]:
         raise ValueError(f"{path}: unreadable metadata: {exc}") from exc
     if not isinstance(meta, dict) or meta.get("format") != FORMAT_VERSION:
         raise ValueError(f"{path}: unsupported checkpoint format {meta!r:.80}")
+    _check_meta(path, meta)
     state = state_of(data)
     history = {k[8:]: v for k, v in data.items() if k.startswith("history.")}
+    lengths = {v.shape for v in history.values()}
+    if any(v.ndim != 1 or v.dtype.kind not in "biuf" for v in history.values()) or len(lengths) > 1:
+        raise ValueError(f"{path}: the per-step history is not one number per step and column")
     snapshots: list[dict[str, Any]] = []
     for k in range(int(meta.get("snapshots", 0))):
         prefix = f"snapshot.{k}."
@@ -104,3 +108,23 @@ def load_checkpoint(path: Path) -> dict[str, Any]:
                 snap[name] = float(value) if value.ndim == 0 else value
         snapshots.append(snap)
     return {"meta": meta, "state": state, "history": history, "snapshots": snapshots}
+
+
+def _check_meta(path: Path, meta: dict[str, Any]) -> None:
+    """The metadata's types (a checkpoint is a file like any other): a ``ValueError``,
+    like every other flaw of the file."""
+
+    def whole(key: str, limit: int) -> None:
+        v = meta.get(key, 0)
+        if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v <= limit:
+            raise ValueError(f"{path}: the checkpoint's {key!r} must be a count, got {v!r:.40}")
+
+    whole("step", 2**62)
+    whole("snapshots", 100_000)
+    if not isinstance(meta.get("scene"), str):
+        raise ValueError(f"{path}: the checkpoint names no scene")  # noqa: TRY004
+    if not isinstance(meta.get("parameters"), dict):
+        raise ValueError(f"{path}: the checkpoint holds no parameters")  # noqa: TRY004
+    t = meta.get("time", 0.0)
+    if isinstance(t, bool) or not isinstance(t, (int, float)):
+        raise ValueError(f"{path}: the checkpoint's time must be a number, got {t!r:.40}")  # noqa: TRY004

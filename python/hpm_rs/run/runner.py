@@ -171,8 +171,9 @@ def resume(
             raise ValueError(f"{path}: the checkpoint holds no parameters")  # noqa: TRY004 (a bad file)
         scenes.check_stored(spec, params, path, folder)
         params = spec.stored(dict(params), folder)
-    except ValueError as exc:
-        error(str(exc))
+    except (ValueError, TypeError, KeyError) as exc:
+        # A checkpoint is untrusted input: whatever is wrong with it is one line.
+        error(str(exc) if isinstance(exc, ValueError) else f"{path}: {describe(exc)}")
         return 2
     if t_end is not None:
         params["t_end"] = t_end
