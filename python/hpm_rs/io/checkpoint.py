@@ -95,9 +95,11 @@ def load_checkpoint(path: Path) -> dict[str, Any]:
     _check_meta(path, meta)
     state = state_of(data)
     history = {k[8:]: v for k, v in data.items() if k.startswith("history.")}
-    lengths = {v.shape for v in history.values()}
-    if any(v.ndim != 1 or v.dtype.kind not in "biuf" for v in history.values()) or len(lengths) > 1:
-        raise ValueError(f"{path}: the per-step history is not one number per step and column")
+    steps = {v.shape[0] if v.ndim else -1 for v in history.values()}
+    if len(steps) > 1 or any(
+        v.ndim not in (1, 2) or v.dtype.kind not in "biuf" for v in history.values()
+    ):
+        raise ValueError(f"{path}: the per-step history is not one row per step")
     snapshots: list[dict[str, Any]] = []
     for k in range(int(meta.get("snapshots", 0))):
         prefix = f"snapshot.{k}."
@@ -105,7 +107,11 @@ def load_checkpoint(path: Path) -> dict[str, Any]:
         for key, value in data.items():
             if key.startswith(prefix):
                 name = key[len(prefix) :]
+                if value.dtype.kind not in "biuf":
+                    raise ValueError(f"{path}: snapshot {k}'s {name!r} is not numbers")
                 snap[name] = float(value) if value.ndim == 0 else value
+        if not isinstance(snap.get("t"), float) or np.ndim(snap.get("positions")) != 2:
+            raise ValueError(f"{path}: snapshot {k} lacks its time or positions")
         snapshots.append(snap)
     return {"meta": meta, "state": state, "history": history, "snapshots": snapshots}
 

@@ -81,11 +81,11 @@ def run(
             check(spec, params, out, max_memory=run_options.max_memory, start_step=start_step)
             if not resumed:
                 params = spec.prepare(params, out)
-        except (ValueError, OSError):
+        except (ValueError, OSError, TypeError, KeyError):
             if created:  # refused before anything was written: leave no folder behind
                 shutil.rmtree(out, ignore_errors=True)
             raise
-    except (ValueError, OSError) as exc:
+    except (ValueError, OSError, TypeError, KeyError) as exc:
         # FolderRefused, BudgetRefused, a bad option: nothing was written.
         error(str(exc) if isinstance(exc, ValueError) else describe(exc))
         return 2
@@ -106,6 +106,9 @@ def run(
         prior_history: dict[str, NDArray[np.float64]] = {}
         snapshots: list[dict[str, Any]] = []
         if resume_from is not None:
+            # (Checked against the fresh simulation's first entry, before the state
+            # replaces it.)
+            _check_history(resume_from["history"], sim)
             sim.load_state(resume_from["state"])
             prior_history = resume_from["history"]
             snapshots = list(resume_from["snapshots"])
@@ -130,6 +133,14 @@ def run(
         checkpoint_every=checkpoint_every,
         resumed=resumed,
     )
+
+
+def _check_history(prior: dict[str, NDArray[np.float64]], sim: Any) -> None:
+    """The checkpoint's per-step history must continue the simulation's columns."""
+    now = {k: np.asarray(v) for k, v in sim.diagnostics().items()}
+    for key, before in prior.items():
+        if key in now and (before.ndim != now[key].ndim or before.shape[1:] != now[key].shape[1:]):
+            raise ValueError(f"the checkpoint's history column {key!r} has the wrong shape")
 
 
 def _setup_failed(out: Path, summary: dict[str, Any], message: str, code: int = 2) -> int:

@@ -184,6 +184,9 @@ def check_stored(spec: SceneSpec, params: dict[str, Any], where: Path, folder: P
         checked = _builtin_params(
             doc, spec, {k: v for k, v in params.items() if k in own and v is not None}
         )
+        missing = sorted(k for k in (*checked, "dt", "t_end", "output_every_s") if k not in params)
+        if missing:
+            raise doc.fail(("parameters",), f"lack {', '.join(map(repr, missing))}")
         changed = sorted(k for k in checked if k in params and checked[k] != params[k])
         if changed:
             shown = ", ".join(
