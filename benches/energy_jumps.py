@@ -21,24 +21,10 @@ import shutil
 import tempfile
 import time
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 from hpm_rs import scenes
-
-
-def run_parameters(saved: dict[str, Any]) -> dict[str, Any]:
-    """The parameters of a saved run in today's keys: the scene's defaults, then the
-    saved ones. Folders written before the options were gathered in
-    ``hpm_rs.options.FluidOptions`` name the linear solver ``solver``, and those written
-    before ``solve_precision`` and ``skin`` existed ran with ``"single"`` and 0.3."""
-    params = scenes.SCENES["standing-wave"].defaults()
-    params.update({"solve_precision": "single", "skin": 0.3})
-    params.update(saved)
-    solver = params.pop("solver", None)
-    if solver is not None and "linear_solver" not in saved:
-        params["linear_solver"] = solver
-    return params
+from saved_runs import run_parameters
 
 
 def main() -> int:

@@ -41,20 +41,7 @@ except ImportError as exc:  # pragma: no cover - optional bench dependencies
 
 from hpm_rs import scenes
 from hpm_rs.io.checkpoint import CHECKPOINT, load_checkpoint
-
-
-def run_parameters(saved: dict[str, Any]) -> dict[str, Any]:
-    """The parameters of a saved run in today's keys: the scene's defaults, then the
-    saved ones. Folders written before the options were gathered in
-    ``hpm_rs.options.FluidOptions`` name the linear solver ``solver``, and those written
-    before ``solve_precision`` and ``skin`` existed ran with ``"single"`` and 0.3."""
-    params = scenes.SCENES["standing-wave"].defaults()
-    params.update({"solve_precision": "single", "skin": 0.3})
-    params.update(saved)
-    solver = params.pop("solver", None)
-    if solver is not None and "linear_solver" not in saved:
-        params["linear_solver"] = solver
-    return params
+from saved_runs import run_parameters
 
 
 def simulation(args: argparse.Namespace) -> tuple[Any, str]:

@@ -675,14 +675,7 @@ impl<S: ConstrainedSystem<D>, const D: usize> Engine<S, D> {
                 }
             });
         }
-        let finite = self
-            .work
-            .p_new
-            .iter()
-            .all(|p| p.iter().all(|c| c.is_finite()))
-            && self.work.q_new[..nm]
-                .iter()
-                .all(|q| q.iter().all(|c| c.is_finite()));
+        let finite = self.stage_is_finite();
         if !finite {
             self.work.lambda = lambda;
             self.work.mu = mu;
@@ -727,6 +720,13 @@ impl<S: ConstrainedSystem<D>, const D: usize> Engine<S, D> {
         }))
     }
 
+    /// Whether the stage's new positions and momenta are finite.
+    fn stage_is_finite(&self) -> bool {
+        let nm = self.system.n_mobile();
+        let finite = |v: &[Vector<D>]| v.iter().all(|x| x.iter().all(|c| c.is_finite()));
+        finite(&self.work.p_new) && finite(&self.work.q_new[..nm])
+    }
+
     /// The end of a stage whose projection is deferred (the SHAKE form): `p̃^{n+1} =
     /// p^{n+1/2} + h/2 F(q^{n+1})` is kept for the next stage's kick, whose Newton
     /// multiplier then absorbs the projection's.
@@ -748,14 +748,7 @@ impl<S: ConstrainedSystem<D>, const D: usize> Engine<S, D> {
                 });
             });
         }
-        let finite = self
-            .work
-            .p_new
-            .iter()
-            .all(|p| p.iter().all(|c| c.is_finite()))
-            && self.work.q_new[..nm]
-                .iter()
-                .all(|q| q.iter().all(|c| c.is_finite()));
+        let finite = self.stage_is_finite();
         if !finite {
             self.work.lambda = lambda;
             return Err(HpmError::NonFinite {
