@@ -520,17 +520,11 @@ fn constraint_jacobian_matches_finite_differences_3d() {
 
 fn standing_wave_sim<const D: usize>(scene: &StandingWave, dt: f64, planar: bool) -> Simulation<D> {
     let (mut input, domain) = scene.build::<D>().unwrap();
-    let mut walls = Vec::new();
-    if planar {
-        let keep: Vec<usize> = (0..input.kinds.len())
-            .filter(|&i| input.kinds[i] == Kind::Fluid)
-            .collect();
-        input.positions = keep.iter().map(|&i| input.positions[i]).collect();
-        input.velocities = keep.iter().map(|&i| input.velocities[i]).collect();
-        input.masses = keep.iter().map(|&i| input.masses[i]).collect();
-        input.kinds = vec![Kind::Fluid; keep.len()];
-        walls.push((1, -scene.depth, -1, scene.wall_layers));
-    }
+    let walls = if planar {
+        common::planar_bottom(&mut input, scene)
+    } else {
+        Vec::new()
+    };
     let mut cfg = Config::<D>::new(scene.spacing, dt);
     cfg.physics.gravity[1] = -9.81;
     cfg.threads = 2;

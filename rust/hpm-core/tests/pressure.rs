@@ -1,6 +1,8 @@
 //! The pressure as users see it: the kernel-smoothed multipliers beside the raw ones
 //! (`hpm_core::fluid::pressure`).
 
+mod common;
+
 use hpm_core::scenes::StandingWave;
 use hpm_core::system::ConstrainedSystem;
 use hpm_core::{Config, Kind, Simulation, Vector};
@@ -25,17 +27,11 @@ fn tank(scene: &StandingWave, dt: f64, planar: bool, threads: usize, jitter: f64
             }
         }
     }
-    let mut walls = Vec::new();
-    if planar {
-        let keep: Vec<usize> = (0..input.kinds.len())
-            .filter(|&i| input.kinds[i] == Kind::Fluid)
-            .collect();
-        input.positions = keep.iter().map(|&i| input.positions[i]).collect();
-        input.velocities = keep.iter().map(|&i| input.velocities[i]).collect();
-        input.masses = keep.iter().map(|&i| input.masses[i]).collect();
-        input.kinds = vec![Kind::Fluid; keep.len()];
-        walls.push((1, -scene.depth, -1, scene.wall_layers));
-    }
+    let walls = if planar {
+        common::planar_bottom(&mut input, scene)
+    } else {
+        Vec::new()
+    };
     let mut cfg = Config::<2>::new(scene.spacing, dt);
     cfg.physics.gravity[1] = -G;
     cfg.threads = threads;

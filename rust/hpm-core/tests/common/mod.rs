@@ -1,5 +1,9 @@
 //! Scenes shared by the integration tests.
 
+// Each test file uses some of them.
+#![allow(dead_code)]
+
+use hpm_core::scenes::StandingWave;
 use hpm_core::{Kind, ParticleInput, Vector};
 
 /// A disc of fluid (lattice) in free space, spinning and drifting.
@@ -24,4 +28,20 @@ pub fn spinning_drop(radius_cells: i32, dx: f64) -> ParticleInput<2> {
         kinds: vec![Kind::Fluid; n],
         volumes: None,
     }
+}
+
+/// Replaces the standing wave's bottom wall particles by a planar wall (the fluid kept in
+/// its order); returns the planar walls for `Simulation::with_planar_walls`.
+pub fn planar_bottom<const D: usize>(
+    input: &mut ParticleInput<D>,
+    scene: &StandingWave,
+) -> Vec<(usize, f64, i32, usize)> {
+    let keep: Vec<usize> = (0..input.kinds.len())
+        .filter(|&i| input.kinds[i] == Kind::Fluid)
+        .collect();
+    input.positions = keep.iter().map(|&i| input.positions[i]).collect();
+    input.velocities = keep.iter().map(|&i| input.velocities[i]).collect();
+    input.masses = keep.iter().map(|&i| input.masses[i]).collect();
+    input.kinds = vec![Kind::Fluid; keep.len()];
+    vec![(1, -scene.depth, -1, scene.wall_layers)]
 }
