@@ -156,8 +156,7 @@ def dam_break_simulation(
     gravity ``−9.81 ŷ``. The fluid options are the scene's :data:`DEFAULTS` (the unilateral
     free surface) unless ``options`` or keyword arguments named like its fields say
     otherwise."""
-    opts = fluid_options(options if options is not None else FluidOptions(**DEFAULTS), {})
-    opts = fluid_options(opts, option_overrides)
+    opts = fluid_options(options, option_overrides, DEFAULTS)
     fluid, walls = dam_break_particles(
         dim,
         width,

@@ -10,7 +10,6 @@ from collections.abc import Sequence
 from typing import Any, ClassVar
 
 import numpy as np
-from numpy.typing import NDArray
 
 from .. import _core, geometry, options
 from ..options import FluidOptions
@@ -22,10 +21,15 @@ GRAVITY = 9.81
 """Magnitude of gravity, m/s², pointing along −y."""
 
 
-def fluid_options(options_: FluidOptions | None, overrides: dict[str, Any]) -> FluidOptions:
-    """``options_`` (or the defaults) with the named fields replaced: the builders take
-    either an options object or keyword arguments named like its fields."""
-    base = options_ if options_ is not None else FluidOptions()
+def fluid_options(
+    options_: FluidOptions | None,
+    overrides: dict[str, Any],
+    defaults: dict[str, Any] | None = None,
+) -> FluidOptions:
+    """``options_`` (or the defaults with a scene's own ``defaults``) with the named fields
+    replaced: the builders take either an options object or keyword arguments named like
+    its fields."""
+    base = options_ if options_ is not None else FluidOptions(**(defaults or {}))
     if not overrides:
         return base
     unknown = sorted(set(overrides) - {f for f in base.__dataclass_fields__})
@@ -97,9 +101,3 @@ class FluidSceneSpec(SceneSpec):
         snap["kinds"] = np.array(sim.kinds, copy=True)
         snap["pressure"] = np.array(sim.pressure, dtype=np.float64, copy=True)
         return snap
-
-
-def max_abs(history: dict[str, NDArray[np.float64]], key: str) -> float | None:
-    """The largest magnitude of a per-step diagnostic (``None`` when absent)."""
-    v = history.get(key, np.empty(0))
-    return float(np.nanmax(np.abs(v))) if v.size else None

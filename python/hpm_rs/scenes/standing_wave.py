@@ -23,7 +23,7 @@ from numpy.typing import NDArray
 
 from .. import _core, options
 from ..analysis import surface, theory
-from ..options import FluidOptions
+from ..options import FluidOptions, to_params
 from . import relaxed_start as kept
 from .base import cells
 from .base import series as _series
@@ -126,8 +126,7 @@ def standing_wave_simulation(
     (:data:`~.relaxed_start.SOLVER_ONLY_KEYS`), else a ``ValueError`` names those that
     differ.
     """
-    opts = fluid_options(options if options is not None else FluidOptions(**DEFAULTS), {})
-    opts = fluid_options(opts, option_overrides)
+    opts = fluid_options(options, option_overrides, DEFAULTS)
     if relaxed_from is not None and lattice != "relaxed":
         raise ValueError("relaxed_from needs lattice='relaxed'")
     if lattice not in ("square", "relaxed"):
@@ -170,7 +169,7 @@ def standing_wave_simulation(
         still_opts = dataclasses.replace(opts, free_surface="reference", integrator="rattle")
         physics = {
             k: v
-            for k, v in _params_of(still_opts).items()
+            for k, v in to_params(still_opts).items()
             if k not in ("free_surface", "integrator")
         }
         key = json.dumps(
@@ -248,10 +247,6 @@ def standing_wave_simulation(
 def _whole(n: float) -> int:
     """A particle count (``inf`` for a bad spacing becomes a count no machine holds)."""
     return int(min(n, 2.0**62)) + 1
-
-
-def _params_of(opts: FluidOptions) -> dict[str, Any]:
-    return options.to_params(opts)
 
 
 class StandingWave(FluidSceneSpec):
