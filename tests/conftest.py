@@ -4,6 +4,10 @@ Without it (a fresh checkout, nothing built) the session stops at once with one 
 saying how to build it, instead of skipping every test that needs it. ``HPM_PURE_PYTHON=1``
 runs the pure-Python tests alone (``hpm_rs.analysis``, the package's import structure): the
 package is then registered from ``python/hpm_rs`` without running its ``__init__``.
+
+The user cache (:mod:`hpm_rs.io.cache`) is off in every test (``HPM_RS_CACHE=off``): a test
+neither reads the sets of another run nor writes into the home folder; the tests of the
+cache point it at their own folder.
 """
 
 from __future__ import annotations
@@ -47,3 +51,8 @@ def pytest_sessionstart(session: pytest.Session) -> None:
             "the pure-Python tests",
             returncode=1,
         )
+
+
+@pytest.fixture(autouse=True)
+def _no_user_cache(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("HPM_RS_CACHE", "off")

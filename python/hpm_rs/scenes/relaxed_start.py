@@ -3,8 +3,13 @@
 Relaxing the lattice takes thousands of steps, so the relaxed set is kept in a ``.npz`` file
 (the run folder's ``relaxed_start.npz``) under a key of the parameters that made it: a run
 that finds it there (a resume) reads it instead of relaxing, and a relaxation that was
-stopped goes on from the state kept there every :data:`RELAX_SAVE_EVERY` steps. The
-relaxation is deterministic, so all paths give the same set bit for bit.
+stopped goes on from the state kept there every :data:`RELAX_SAVE_EVERY` steps. A finished
+relaxation is also kept in the user's cache (:mod:`hpm_rs.io.cache`, entries
+``relaxed/<sha256 of the key>.npz``), so that a new run with the same parameters reads it
+instead of relaxing; the package may ship sets for common parameters under the same names
+in ``hpm_rs/data/relaxed/`` (:func:`look_up` gives the order). Every file is taken only if
+its key is the one asked for, exactly, and its arrays are sound. The relaxation is
+deterministic, so all paths give the same set bit for bit (on the same build).
 """
 
 from __future__ import annotations
@@ -12,16 +17,38 @@ from __future__ import annotations
 import json
 import os
 from collections.abc import Callable
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from .. import _core
+from ..io import cache
 from ..io.checkpoint import state_arrays, state_of, write_npz
 from ..io.npz import NpzError, load_npz
+from ..util import log
 
-__all__ = ["RELAX_SAVE_EVERY", "SOLVER_ONLY_KEYS", "read", "read_from", "relax", "write"]
+__all__ = [
+    "CACHE_KIND",
+    "RELAX_SAVE_EVERY",
+    "SOLVER_ONLY_KEYS",
+    "keep",
+    "look_up",
+    "read",
+    "read_cached",
+    "read_from",
+    "read_packaged",
+    "relax",
+    "store",
+    "write",
+]
+
+CACHE_KIND = "relaxed"
+"""Folder of the relaxed sets in the user cache and in the package data (``data/relaxed``)."""
+
+RelaxedSet = tuple[np.ndarray, np.ndarray]
+"""A relaxed set: the positions ``(n, dim)`` and the masses ``(n,)`` of its fluid."""
 
 RELAX_SAVE_EVERY = 100
 """Relaxation steps between two saves of a relaxation in progress (``relaxed_start``)."""
@@ -81,21 +108,110 @@ def _read_relaxation_in_progress(
     return done, state
 
 
-def read(path: str | os.PathLike[str] | None, key: str) -> tuple[np.ndarray, np.ndarray] | None:
-    """The relaxed set kept in ``path`` if it was made with parameters ``key``, else None."""
-    if path is None or not Path(path).is_file():
-        return None
+def read(
+    path: str | os.PathLike[str] | None, key: str, dim: int | None = None
+) -> RelaxedSet | None:
+    """The relaxed set kept in ``path`` if it was made with parameters ``key`` (the stored
+    key equal to it, exactly) and its arrays are sound: float64, finite, positive masses,
+    one per position, positions of ``dim`` coordinates when given. Else None: a file that
+    cannot be read, or a foreign one, is relaxed afresh and overwritten, never an error."""
     try:
-        f = load_npz(Path(path))
-        if str(f["key"]) != key or "positions" not in f:
+        if path is None or not Path(path).is_file():
             return None
-        positions = np.array(f["positions"], dtype=np.float64)
-        masses = np.array(f["masses"], dtype=np.float64)
-    except (NpzError, KeyError, ValueError):
-        return None  # unreadable or foreign: relax afresh and overwrite it
-    if positions.ndim != 2 or masses.shape != (positions.shape[0],):
+        f = load_npz(Path(path))
+        stored = f.get("key")
+        positions, masses = f.get("positions"), f.get("masses")
+    except (NpzError, OSError, ValueError):
         return None
-    return positions, masses
+    if stored is None or stored.shape != () or stored.dtype.kind != "U" or stored.item() != key:
+        return None
+    if positions is None or masses is None or not _sound(positions, masses, dim):
+        return None
+    return np.array(positions, dtype=np.float64), np.array(masses, dtype=np.float64)
+
+
+def _sound(positions: np.ndarray, masses: np.ndarray, dim: int | None) -> bool:
+    if positions.dtype != np.float64 or masses.dtype != np.float64:
+        return False
+    if positions.ndim != 2 or positions.shape[0] == 0 or masses.shape != (positions.shape[0],):
+        return False
+    if dim is not None and positions.shape[1] != dim:
+        return False
+    return bool(np.isfinite(positions).all() and np.isfinite(masses).all() and (masses > 0).all())
+
+
+def read_cached(key: str, dim: int | None = None) -> RelaxedSet | None:
+    """The relaxed set of parameters ``key`` in the user cache (:mod:`hpm_rs.io.cache`),
+    else None (also when the cache is off)."""
+    path = cache.entry(CACHE_KIND, key)
+    found = read(path, key, dim)
+    if found is not None:
+        log.info("relaxed start read from the cache: %s", path)
+    return found
+
+
+def _packaged() -> Any:
+    """The folder of the relaxed sets shipped with the package (an importlib Traversable)."""
+    return resources.files("hpm_rs").joinpath("data").joinpath(CACHE_KIND)
+
+
+def read_packaged(key: str, dim: int | None = None) -> RelaxedSet | None:
+    """The relaxed set of parameters ``key`` shipped with the package
+    (``hpm_rs/data/relaxed/<sha256 of the key>.npz``), else None."""
+    try:
+        resource = _packaged().joinpath(cache.entry_name(key))
+        if not resource.is_file():
+            return None
+        with resources.as_file(resource) as path:
+            return read(path, key, dim)
+    except (OSError, ValueError):
+        return None
+
+
+def store(key: str, positions: np.ndarray, masses: np.ndarray) -> bool:
+    """Keeps a relaxed set in the user cache; an unwritable cache is skipped with a
+    warning. Returns whether it was written."""
+    path = cache.entry(CACHE_KIND, key)
+    return path is not None and cache.write_entry(path, **_arrays(key, positions, masses))
+
+
+def look_up(
+    key: str,
+    dim: int | None,
+    relaxed_start: str | os.PathLike[str] | None,
+    relaxed_from: str | os.PathLike[str] | None,
+) -> RelaxedSet | None:
+    """The relaxed set of parameters ``key`` from the first that has it: the run folder's
+    ``relaxed_start`` file (a resume); another run's ``relaxed_from`` file (its parameters
+    may differ in the solver's costs, :func:`read_from`, which raises otherwise); the user
+    cache; the package data. None when none has it: then relax, and :func:`keep` it. A set
+    from elsewhere than ``relaxed_start`` is written there, so that a resume reads it from
+    the run folder."""
+    found = read(relaxed_start, key, dim)
+    if found is not None:
+        return found
+    if relaxed_from is not None:
+        found = read_from(relaxed_from, key)
+    else:
+        found = read_cached(key, dim)
+        if found is None:
+            found = read_packaged(key, dim)
+    if found is not None and relaxed_start is not None:
+        write(relaxed_start, key, *found)
+    return found
+
+
+def keep(
+    key: str,
+    relaxed_start: str | os.PathLike[str] | None,
+    positions: np.ndarray,
+    masses: np.ndarray,
+) -> None:
+    """Keeps a set just relaxed in the run folder's ``relaxed_start`` file and the user
+    cache."""
+    if relaxed_start is not None:
+        write(relaxed_start, key, positions, masses)
+    store(key, positions, masses)
 
 
 SOLVER_ONLY_KEYS = frozenset(
@@ -145,7 +261,16 @@ def read_from(path: str | os.PathLike[str], key: str) -> tuple[np.ndarray, np.nd
     return positions, masses
 
 
+def _arrays(key: str, positions: np.ndarray, masses: np.ndarray) -> dict[str, np.ndarray]:
+    return {
+        "key": np.array(key),
+        "positions": np.asarray(positions, dtype=np.float64),
+        "masses": np.asarray(masses, dtype=np.float64),
+    }
+
+
 def write(
     path: str | os.PathLike[str], key: str, positions: np.ndarray, masses: np.ndarray
 ) -> None:
-    write_npz(Path(path), key=np.array(key), positions=positions, masses=masses)
+    """Keeps the relaxed set of parameters ``key`` in ``path`` (atomically)."""
+    write_npz(Path(path), **_arrays(key, positions, masses))

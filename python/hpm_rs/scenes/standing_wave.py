@@ -124,7 +124,10 @@ def standing_wave_simulation(
     ``relaxed_from`` names the ``relaxed_start`` file of another run to take the set from;
     its parameters must be these except for the solver's costs
     (:data:`~.relaxed_start.SOLVER_ONLY_KEYS`), else a ``ValueError`` names those that
-    differ.
+    differ. Without it, the set of these parameters in the user cache
+    (:mod:`hpm_rs.io.cache`; ``HPM_RS_CACHE=off`` turns it off) or the package data is
+    taken, and a relaxation that ran is kept in the cache
+    (:func:`~.relaxed_start.look_up`).
     """
     opts = fluid_options(options, option_overrides, DEFAULTS)
     if relaxed_from is not None and lattice != "relaxed":
@@ -188,11 +191,7 @@ def standing_wave_simulation(
             },
             sort_keys=True,
         )
-        cached = kept.read(relaxed_start, key)
-        if cached is None and relaxed_from is not None:
-            cached = kept.read_from(relaxed_from, key)
-            if relaxed_start is not None:
-                kept.write(relaxed_start, key, *cached)
+        cached = kept.look_up(key, dim, relaxed_start, relaxed_from)
         if cached is not None:
             settled, still_mass = cached
         else:
@@ -213,8 +212,7 @@ def standing_wave_simulation(
             still_kinds = np.asarray(still.kinds)
             settled = np.asarray(still.positions, dtype=np.float64)[still_kinds == 0]
             still_mass = np.asarray(still.masses, dtype=np.float64)[still_kinds == 0]
-            if relaxed_start is not None:
-                kept.write(relaxed_start, key, settled, still_mass)
+            kept.keep(key, relaxed_start, settled, still_mass)
         k = 2.0 * math.pi / wavelength
         stretch = (depth + amplitude * np.cos(k * (settled[:, 0] + 0.5 * wavelength))) / depth
         settled = settled.copy()  # the set read or relaxed above is left as it was
