@@ -278,6 +278,19 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         "hpm_rs nested_dissection (leaf 64)".into(),
         nested_dissection(n, &a.col_ptr, &a.row_idx, &vpts, 64),
     )];
+    for _ in 0..3 {
+        let t0 = std::time::Instant::now();
+        let o = nested_dissection(n, &a.col_ptr, &a.row_idx, &vpts, 64);
+        let t1 = std::time::Instant::now();
+        let c = Cholesky::analyse(&a, Par::Seq, Some(&o))?;
+        let t2 = std::time::Instant::now();
+        println!(
+            "analysis: nested dissection {:.1} ms, Cholesky::analyse {:.1} ms ({} stored)",
+            (t1 - t0).as_secs_f64() * 1e3,
+            (t2 - t1).as_secs_f64() * 1e3,
+            c.factor_nnz()
+        );
+    }
     let amd = Cholesky::analyse(&a, Par::Seq, None)?;
     println!("AMD: factor entries {}", amd.factor_nnz());
     for k in [
