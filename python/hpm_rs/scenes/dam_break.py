@@ -266,6 +266,7 @@ class DamBreak(FluidSceneSpec):
             "e_potential",
             "e_total",
             "residual_max",
+            "constraint_energy",
             "newton_iterations",
             "active_constraints",
         ]

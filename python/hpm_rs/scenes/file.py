@@ -483,6 +483,7 @@ class FileScene(FluidSceneSpec):
             *[f"momentum_{a}" for a in axes],
             *[f"fluid_{a}_max" for a in axes],
             "residual_max",
+            "constraint_energy",
             "newton_iterations",
         ]
 

@@ -475,6 +475,7 @@ def _columns(dim: int) -> list[str]:
     cols += [
         "residual_max",
         "residual_rms",
+        "constraint_energy",
         "newton_iterations",
         "solver_iterations",
         "active_set_sweeps",
@@ -539,6 +540,12 @@ def _conservation(
         res["energy_error_final"] = float(rel[-1])
     else:
         res["energy_error_max"] = None
+    work = hist.get("constraint_energy", np.empty(0))
+    # The energy the constraints' residuals leave (Σ|λ g|), relative to the wave's: the
+    # bound on what stopping Newton at the tolerance costs in energy.
+    res["constraint_energy_max"] = (
+        float(np.nanmax(work)) / e_wave if work.size and e_wave > 0 else None
+    )
     for key, name in (("momentum_x", "momentum_x_max"), ("residual_max", "residual_max_max")):
         v = hist.get(key, np.empty(0))
         res[name] = float(np.nanmax(np.abs(v))) if v.size else None

@@ -18,6 +18,11 @@ pub struct StepDiagnostics {
     pub residual_max: f64,
     /// RMS of `g_i/V_i` after the step.
     pub residual_rms: f64,
+    /// `Σ_i |λ_i g_i|` over the active constraints after the step (J per unit length in
+    /// 2D, J in 3D), `λ` the pressure: the first-order energy the constraints' residuals
+    /// leave in the state, a bound on the energy offset of stopping Newton at the
+    /// tolerance rather than at zero.
+    pub constraint_energy: f64,
     pub newton_iterations: u32,
     /// Linear-solver iterations (CG iterations, or triangular solve pairs for Cholesky).
     pub solver_iterations: u32,

@@ -99,6 +99,7 @@ impl Record for StepDiagnostics {
             ("e_total", self.e_total, false),
             ("residual_max", self.residual_max, false),
             ("residual_rms", self.residual_rms, false),
+            ("constraint_energy", self.constraint_energy, false),
             ("newton_iterations", self.newton_iterations as f64, true),
             ("solver_iterations", self.solver_iterations as f64, true),
             ("active_set_sweeps", self.active_set_sweeps as f64, true),

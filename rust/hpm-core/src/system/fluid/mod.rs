@@ -278,6 +278,13 @@ impl<const D: usize> ConstrainedSystem<D> for FluidSystem<D> {
         for e in &self.geom.core_energy {
             ep += e;
         }
+        let mut work = 0.0;
+        for i in 0..nm {
+            if state.active[i] {
+                let r = 1.0 - self.model.rho0[i] / self.geom.rho[i];
+                work += (state.pressure[i] * self.model.volume[i] * r).abs();
+            }
+        }
         if counts.deferred {
             // p holds p^{n−1/2} + h/2 F, not pⁿ: nothing measured from it.
             ek = f64::NAN;
@@ -294,6 +301,7 @@ impl<const D: usize> ConstrainedSystem<D> for FluidSystem<D> {
             angular_momentum: ang,
             residual_max: residual.0,
             residual_rms: residual.1,
+            constraint_energy: work,
             newton_iterations: counts.newton,
             solver_iterations: counts.solver,
             active_set_sweeps: counts.sweeps,
