@@ -8,9 +8,10 @@ a trough (``η0(0) = -A``) at ``t = 0``. Provided here:
 * :func:`second_order_eta` — the second-order initial-value solution of Wu & Eatock Taylor
   (1994), which keeps the free second-order mode of frequency ``Ω`` that the initial
   condition excites;
-* :func:`nonlinear_reference` / :func:`nonlinear_eta` — a tabulated fully nonlinear
-  potential-flow solution at the centre for ``A = 0.1 m, h = 1 m, λ = 2 m`` (package data,
-  see ``hpm_rs/data/README.md``);
+* :func:`nonlinear_reference` / :func:`nonlinear_eta` — tabulated fully nonlinear
+  potential-flow solutions at the centre for the cases of :data:`REFERENCES`
+  (``λ = 2 m``; ``h = 1 m`` with ``A = 0.1 m``, the paper's case, and ``A = 0.025 m``;
+  ``h = 0.75 m`` with ``A = 0.075 m``; package data, see ``hpm_rs/data/README.md``);
 * :func:`wave_energy` and :func:`rms_error`.
 
 All functions broadcast over numpy arrays.
@@ -26,8 +27,10 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
+    "REFERENCES",
     "REFERENCE_CASE",
     "G",
+    "ReferenceCase",
     "SecondOrderCoefficients",
     "angular_frequency",
     "linear_eta",
@@ -35,6 +38,7 @@ __all__ = [
     "nonlinear_eta",
     "nonlinear_reference",
     "period",
+    "reference_case",
     "rms_error",
     "second_order_coefficients",
     "second_order_eta",
@@ -45,11 +49,40 @@ __all__ = [
 G = 9.81
 """Gravitational acceleration used throughout, m/s²."""
 
-REFERENCE_FILE = "standing_wave_fnpf_h1_L2_A0.1.csv"
-REFERENCE_CASE = {"amplitude": 0.1, "depth": 1.0, "wavelength": 2.0}
-"""The case the tabulated nonlinear solution was computed for (g = 9.81, ρ = 1000)."""
+
+class ReferenceCase(NamedTuple):
+    """A tabulated fully nonlinear solution: its package data file and its wave."""
+
+    file: str
+    """File name in ``hpm_rs/data``."""
+    amplitude: float
+    """Initial amplitude ``A``, m."""
+    depth: float
+    """Still-water depth ``h``, m."""
+    wavelength: float
+    """Wavelength ``λ`` (the periodic box's width), m."""
+
+
+REFERENCES: tuple[ReferenceCase, ...] = (
+    ReferenceCase("standing_wave_fnpf_h1_L2_A0.1.csv", 0.1, 1.0, 2.0),
+    ReferenceCase("standing_wave_fnpf_h1_L2_A0.025.csv", 0.025, 1.0, 2.0),
+    ReferenceCase("standing_wave_fnpf_h0.75_L2_A0.075.csv", 0.075, 0.75, 2.0),
+)
+"""The cases with a tabulated fully nonlinear solution (all with g = 9.81, ρ = 1000, the
+fluid at rest at ``t = 0``; ``hpm_rs/data/README.md``); the first is the paper's case,
+the one :func:`load_reference_table` and :func:`nonlinear_eta` read by default."""
+
+REFERENCE_FILE = REFERENCES[0].file
+REFERENCE_CASE = {
+    "amplitude": REFERENCES[0].amplitude,
+    "depth": REFERENCES[0].depth,
+    "wavelength": REFERENCES[0].wavelength,
+}
+"""The paper's case (the first of :data:`REFERENCES`) as keyword arguments."""
 
 _CASE_TOLERANCE = 1e-12
+_HEADER_KEYS = {"A": "amplitude", "H": "depth", "L": "wavelength"}
+"""The header's names of the wave's parameters (``# conformal N=512 … A=0.1 H=1 L=2``)."""
 
 
 def wavenumber(wavelength: float = 2.0) -> float:
@@ -174,18 +207,22 @@ def wave_energy(
     return density * g * amplitude**2 * wavelength / 4.0
 
 
-@functools.lru_cache(maxsize=1)
-def _reference_table() -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-    resource = resources.files("hpm_rs").joinpath("data").joinpath(REFERENCE_FILE)
+@functools.cache
+def _reference_table(
+    case: ReferenceCase,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    name = case.file
+    resource = resources.files("hpm_rs").joinpath("data").joinpath(name)
     text = resource.read_text(encoding="utf-8")
     # '#' comment lines, then a line naming the columns, then numbers.
     lines = [ln.strip() for ln in text.splitlines()]
+    _check_header([ln for ln in lines if ln.startswith("#")], case)
     lines = [ln for ln in lines if ln and not ln.startswith("#")]
     names = [name.strip() for name in lines[0].split(",")]
     try:
         cols = [names.index(name) for name in ("t", "eta_centre", "energy")]
     except ValueError as exc:
-        raise RuntimeError(f"{REFERENCE_FILE}: unexpected columns {names}") from exc
+        raise RuntimeError(f"{name}: unexpected columns {names}") from exc
     data = np.array([[float(v) for v in ln.split(",")] for ln in lines[1:]], dtype=np.float64)
     t, eta, energy = (np.ascontiguousarray(data[:, c]) for c in cols)
     for a in (t, eta, energy):
@@ -193,19 +230,46 @@ def _reference_table() -> tuple[NDArray[np.float64], NDArray[np.float64], NDArra
     return t, eta, energy
 
 
-def load_reference_table() -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-    """The tabulated fully nonlinear solution: ``(t, eta_centre, energy)`` (read-only arrays).
+def _check_header(comments: list[str], case: ReferenceCase) -> None:
+    """The wave the file's header records (``A=… H=… L=…``) must be the table's."""
+    for token in " ".join(c.lstrip("#") for c in comments).split():
+        key, sep, value = token.partition("=")
+        if not sep or key not in _HEADER_KEYS:
+            continue
+        want = getattr(case, _HEADER_KEYS[key])
+        if abs(float(value) - want) > _CASE_TOLERANCE:
+            raise RuntimeError(f"{case.file}: its header has {key}={value}, the table {want:g}")
 
-    Computed for ``A = 0.1 m, h = 1 m, λ = 2 m, g = 9.81, ρ = 1000`` with an exact
-    conformal-mapping potential-flow solver; ``energy`` is per unit width, J/m.
+
+def reference_case(amplitude: float, depth: float, wavelength: float) -> ReferenceCase | None:
+    """The case of :data:`REFERENCES` with this ``A``, ``h`` and ``λ`` (each matched to
+    1e-12), or ``None``."""
+    for case in REFERENCES:
+        want = (case.amplitude, case.depth, case.wavelength)
+        if all(abs(a - b) <= _CASE_TOLERANCE for a, b in zip((amplitude, depth, wavelength), want)):
+            return case
+    return None
+
+
+def load_reference_table(
+    case: ReferenceCase | None = None,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """A tabulated fully nonlinear solution: ``(t, eta_centre, energy)`` (read-only arrays).
+
+    ``case`` is one of :data:`REFERENCES` (default the paper's case, ``A = 0.1 m, h = 1 m,
+    λ = 2 m``); all were computed with g = 9.81, ρ = 1000 by an exact conformal-mapping
+    potential-flow solver; ``energy`` is per unit width, J/m. Raises :class:`ValueError`
+    for a case not in :data:`REFERENCES`.
     """
-    return _reference_table()
+    return _reference_table(_known(case))
 
 
-def _matches_reference(amplitude: float, depth: float, wavelength: float) -> bool:
-    case = (amplitude, depth, wavelength)
-    want = (REFERENCE_CASE["amplitude"], REFERENCE_CASE["depth"], REFERENCE_CASE["wavelength"])
-    return all(abs(a - b) <= _CASE_TOLERANCE for a, b in zip(case, want))
+def _known(case: ReferenceCase | None) -> ReferenceCase:
+    if case is None:
+        return REFERENCES[0]
+    if case not in REFERENCES:
+        raise ValueError(f"no tabulated nonlinear solution for {case}")
+    return case
 
 
 def nonlinear_reference(
@@ -213,20 +277,23 @@ def nonlinear_reference(
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
     """``(t, eta_centre)`` of the fully nonlinear solution, or ``None`` for another case.
 
-    Data exist only for ``A = 0.1, h = 1, λ = 2`` (each matched to 1e-12; g = 9.81).
+    Data exist for the cases of :data:`REFERENCES` (each of ``A``, ``h``, ``λ`` matched to
+    1e-12; g = 9.81).
     """
-    if not _matches_reference(amplitude, depth, wavelength):
+    case = reference_case(amplitude, depth, wavelength)
+    if case is None:
         return None
-    t, eta, _ = _reference_table()
+    t, eta, _ = _reference_table(case)
     return t, eta
 
 
-def nonlinear_eta(t: ArrayLike) -> NDArray[np.float64]:
-    """Fully nonlinear centre elevation of the reference case, linearly interpolated at ``t``.
+def nonlinear_eta(t: ArrayLike, case: ReferenceCase | None = None) -> NDArray[np.float64]:
+    """Fully nonlinear centre elevation of ``case`` (default the paper's case), linearly
+    interpolated at ``t``.
 
     Raises :class:`ValueError` for times outside the table (0–5 s).
     """
-    ref_t, ref_eta, _ = _reference_table()
+    ref_t, ref_eta, _ = load_reference_table(case)
     tt = np.asarray(t, dtype=np.float64)
     _check_within(tt, ref_t)
     return np.interp(tt, ref_t, ref_eta)
