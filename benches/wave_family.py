@@ -129,8 +129,16 @@ def run_case(
         "threads": threads,
         "commit": commit(),
         "date": datetime.date.today().isoformat(),
-        "folder": str(folder),
+        "folder": shown(folder),
     }
+
+
+def shown(path: Path) -> str:
+    """``path`` relative to the repository when it lies inside it."""
+    try:
+        return str(path.resolve().relative_to(HERE.parent))
+    except ValueError:
+        return str(path)
 
 
 def fmt(value: Any, spec: str) -> str:
