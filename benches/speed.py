@@ -1,7 +1,8 @@
 """Milliseconds per step, phase by phase, of the paper's standing wave (issue 30).
 
     python benches/speed.py [--steps 200] [--threads 2] [--dx 0.01] [--preset paper]
-                            [--call 10] [--cholmod] [--csv benches/speed.csv]
+                            [--call 10] [--tolerance T] [--skin S] [--cholmod]
+                            [--csv benches/speed.csv]
 
 Builds the scene as ``hpm-rs run standing-wave`` does (its defaults, or ``--preset``),
 steps it ``--steps`` steps from the start in calls of ``--call`` (the list rebuilds, the
@@ -93,6 +94,10 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--dx", type=float, default=0.01)
     ap.add_argument("--preset", choices=("paper", "accurate"), default=None)
+    ap.add_argument(
+        "--tolerance", type=float, default=None, help="Newton tolerance (the default's)"
+    )
+    ap.add_argument("--skin", type=float, default=None, help="Verlet skin (the default's)")
     ap.add_argument("--cholmod", action="store_true")
     ap.add_argument("--csv", default=str(HERE / "speed.csv"))
     args = ap.parse_args()
@@ -100,6 +105,9 @@ def main() -> None:
     dt = 1e-3 * args.dx / 0.01
     extra = preset_parameters(args.preset, args.dx, dt) if args.preset else {}
     extra.pop("lattice", None)  # the relaxed start is a set-up cost, not a step cost
+    for name in ("tolerance", "skin"):
+        if getattr(args, name) is not None:
+            extra[name] = getattr(args, name)
     sim = standing_wave_simulation(spacing=args.dx, dt=dt, threads=args.threads, **extra)
     before = dict(sim.timers())
     t0 = time.perf_counter()
@@ -121,6 +129,8 @@ def main() -> None:
         "threads": args.threads,
         "dx": args.dx,
         "preset": args.preset or "defaults",
+        "tolerance": float(info["tolerance"]),
+        "skin": float(info["skin"]),
         "particles": int(info["n_fluid"]),
         "steps": done,
         "ms_per_step": round(wall * per, 2),

@@ -36,7 +36,7 @@ from typing import Any, NamedTuple
 
 import hpm_rs
 from hpm_rs.analysis import theory
-from hpm_rs.scenes.standing_wave import PRESETS, RMS_WINDOWS, StandingWave, preset_parameters
+from hpm_rs.scenes.standing_wave import PRESETS, RMS_WINDOWS
 
 HERE = Path(__file__).resolve().parent
 WINDOW = f"0-{RMS_WINDOWS[0]:g}s"
@@ -83,12 +83,7 @@ def run_case(
     """One run into its folder under ``out``; the CSV row of its ``summary.json``."""
     name = preset or "defaults"
     folder = out / f"dx{dx:g}-h{case.depth:g}-A{case.amplitude:g}-{name}"
-    extra: dict[str, Any] = {}
-    if preset is not None:
-        # run_scene takes the flags' values as given: the preset's implied support,
-        # lattice and core are passed with it, as the CLI's --preset fills them in.
-        dt = StandingWave.default_dt
-        extra = {"preset": preset, **preset_parameters(preset, dx, dt)}
+    extra: dict[str, Any] = {} if preset is None else {"preset": preset}
     t0 = time.perf_counter()
     summary = hpm_rs.run_scene(
         "standing-wave",

@@ -145,6 +145,28 @@ def test_the_accurate_preset_sets_support_lattice_and_core_and_flags_override_it
     )
 
 
+def test_scripts_resolve_a_preset_and_the_spacing_as_the_command_line_does() -> None:
+    """``run_scene(name, out, **params)`` takes its parameters through the scene's flags, so a
+    preset fills what it derives (support, lattice, core) and a spacing rescales the core,
+    exactly as ``hpm-rs run`` does; explicit values still override the preset."""
+    from hpm_rs import scenes
+    from hpm_rs.run.runner import scene_parameters
+
+    spec = scenes.SCENES["standing-wave"]
+    argv = ["--preset", "accurate", "--dx", "0.02", "--support", "3"]
+    by_cli = spec.run_parameters(spec.parser().parse_args(argv))
+    by_script = scene_parameters(spec, {"preset": "accurate", "dx": 0.02, "support": 3.0})
+    assert by_script == by_cli
+    assert (by_script["support"], by_script["lattice"], by_script["core_radius"]) == (
+        3.0,
+        "relaxed",
+        0.5,
+    )
+    assert by_script["core_pressure"] == pytest.approx(1000.0 * 0.01**2 / (100.0 * 1e-3**2))
+    with pytest.raises(ValueError, match="unknown parameter.*bogus"):
+        scene_parameters(spec, {"bogus": 1})
+
+
 def _runs_by_flags(
     tmp_path: Path, base: list[str], flags: dict[str, list[str]]
 ) -> dict[str, tuple[dict[str, Any], list[float]]]:

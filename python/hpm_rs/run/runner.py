@@ -202,6 +202,24 @@ def resume(
     )
 
 
+def scene_parameters(spec: scenes.SceneSpec, parameters: dict[str, Any]) -> dict[str, Any]:
+    """The full parameter dict of a run of ``spec`` with ``parameters`` in place of its
+    flags' defaults, resolved as ``hpm-rs run`` resolves its flags: a ``preset`` (and
+    ``dx``, ``dt``) fill the parameters derived from them unless given. Raises
+    ``ValueError`` for a name that is not one of the scene's parameters."""
+    namespace = spec.parser().parse_args([])
+    flags = set(vars(namespace))
+    unknown = sorted(set(parameters) - flags - set(spec.defaults()))
+    if unknown:
+        raise ValueError(f"unknown parameter(s) of {spec.name}: {', '.join(unknown)}")
+    for key, value in parameters.items():
+        if key in flags:
+            setattr(namespace, key, value)
+    params = spec.run_parameters(namespace)
+    params.update({k: v for k, v in parameters.items() if k not in flags})
+    return params
+
+
 def run_scene(
     name: str, out: str | Path, *, quiet: bool = True, force: bool = False, **parameters: Any
 ) -> dict[str, Any]:
@@ -215,15 +233,7 @@ def run_scene(
     spec = scenes.SCENES.get(name)
     if spec is None:
         raise ValueError(f"unknown scene {name!r}; expected one of {', '.join(scenes.SCENES)}")
-    params = spec.defaults()
-    unknown = sorted(set(parameters) - set(params))
-    if unknown:
-        raise ValueError(f"unknown parameter(s) of {name}: {', '.join(unknown)}")
-    if "dt" not in parameters:
-        params.pop("dt")
-    params.update(parameters)
-    if params.get("dt") is None:
-        params["dt"] = spec.step_for(params)
+    params = scene_parameters(spec, parameters)
     folder = Path(out)
     params["out"] = str(folder)
     code = run(
