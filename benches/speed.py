@@ -63,7 +63,7 @@ def commit() -> str:
             check=True,
         ).stdout.strip()
         dirty = subprocess.run(
-            ["git", "diff", "--quiet", "HEAD", "--", "rust", "python"], cwd=HERE, check=False
+            ["git", "diff", "--quiet", "HEAD", "--", "rust", "python"], cwd=HERE.parent, check=False
         ).returncode
         return head + ("-dirty" if dirty else "")
     except (OSError, subprocess.CalledProcessError):
