@@ -1,7 +1,8 @@
 //! Times `assemble_newton_matrix` alone on one thread: `cargo run --release --example
 //! assembly_timing -- [DX] [SUPPORT] [REPS]` (a standing-wave lattice jittered by 0.13 dx,
 //! skin 0.15). Prints the best and the median of REPS calls and a hash of the values, which
-//! must not change when only the speed of the assembly does.
+//! must not change when only the speed of the assembly does; and the same for
+//! `newton_pattern` on the threads of rayon's global pool (a hash of the pattern).
 use hpm_core::fluid::{assemble_newton_matrix, newton_pattern, FluidModel, Geometry};
 use hpm_core::neighbors::NeighborList;
 use hpm_core::scenes::StandingWave;
@@ -45,7 +46,26 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .collect();
     let mut geom = Geometry::<2>::default();
     model.geometry(&q, &nl, &owner, &mut geom);
+    let mut pattern_times = Vec::new();
     let mut a = newton_pattern(&nl, &geom, n);
+    for _ in 0..reps {
+        let t0 = std::time::Instant::now();
+        a = newton_pattern(&nl, &geom, n);
+        pattern_times.push(t0.elapsed().as_secs_f64());
+    }
+    pattern_times.sort_by(f64::total_cmp);
+    let ph = a
+        .col_ptr
+        .iter()
+        .chain(&a.row_idx)
+        .chain(&a.diag)
+        .fold(0u64, |h, &v| h.wrapping_mul(31).wrapping_add(v as u64));
+    println!(
+        "newton_pattern: n {n} nnz {} min {:.2} ms median {:.2} ms hash {ph:x}",
+        a.row_idx.len(),
+        pattern_times[0] * 1e3,
+        pattern_times[reps / 2] * 1e3
+    );
     let active = vec![true; n];
     let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
     let mut times = Vec::new();
