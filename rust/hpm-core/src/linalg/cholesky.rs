@@ -388,7 +388,7 @@ fn scatter_map(
     let jobs = 4 * rayon::current_num_threads();
     // Runs of columns of about equal entry counts: each counts its entries per supernode.
     let cols = even_runs(&a.col_ptr, jobs);
-    let mut counts: Vec<Vec<usize>> = cols
+    let counts: Vec<Vec<usize>> = cols
         .par_windows(2)
         .map(|w| {
             let mut count = vec![0usize; ns];
