@@ -10,6 +10,7 @@
 //! `docs/method.md`), which halves the cost of every triangular solve.
 
 use crate::Vector;
+use std::sync::atomic::{AtomicU32, Ordering::Relaxed};
 
 /// Below this many vertices a part is not dissected further (its vertices keep the order
 /// of the particle arrays, which are sorted by cell).
@@ -18,7 +19,8 @@ pub const DEFAULT_LEAF: usize = 64;
 /// Nested-dissection order of the symmetric pattern given by its lower triangle in CSC
 /// form (`col_ptr`, `row_idx`; each column may contain its diagonal), with `points[i]`
 /// the coordinates of vertex `i`. Returns `order` with `order[k]` the vertex eliminated
-/// k-th (faer's forward permutation).
+/// k-th (faer's forward permutation). Large parts are split on several threads; the order
+/// is the same for any number of them.
 pub fn nested_dissection<const D: usize>(
     n: usize,
     col_ptr: &[usize],
@@ -28,67 +30,50 @@ pub fn nested_dissection<const D: usize>(
 ) -> Vec<usize> {
     assert_eq!(col_ptr.len(), n + 1);
     assert!(points.len() >= n);
-    // Full symmetric adjacency (no diagonal), CSR.
-    let mut degree = vec![0usize; n + 1];
-    for c in 0..n {
-        for &r in &row_idx[col_ptr[c]..col_ptr[c + 1]] {
-            if r != c {
-                degree[r] += 1;
-                degree[c] += 1;
-            }
-        }
-    }
-    let mut xadj = vec![0usize; n + 1];
-    for i in 0..n {
-        xadj[i + 1] = xadj[i] + degree[i];
-    }
-    let mut fill = xadj.clone();
-    let mut adj = vec![0u32; xadj[n]];
-    for c in 0..n {
-        for &r in &row_idx[col_ptr[c]..col_ptr[c + 1]] {
-            if r != c {
-                adj[fill[r]] = c as u32;
-                fill[r] += 1;
-                adj[fill[c]] = r as u32;
-                fill[c] += 1;
-            }
-        }
-    }
-    let mut nd = Dissection {
-        xadj,
-        adj,
+    // (Vertices are numbered in `u32`, and each split takes three labels.)
+    assert!(n <= (u32::MAX / 3) as usize, "too many vertices to dissect");
+    let nd = Dissection {
+        col_ptr,
+        row_idx,
         points,
-        side: vec![0u8; n],
-        order: Vec::with_capacity(n),
+        side: (0..n).map(|_| AtomicU32::new(0)).collect(),
+        labels: AtomicU32::new(1),
         leaf: leaf.max(1),
     };
-    let all: Vec<u32> = (0..n as u32).collect();
-    nd.dissect(all);
-    debug_assert_eq!(nd.order.len(), n);
-    nd.order
+    let mut order: Vec<u32> = (0..n as u32).collect();
+    nd.dissect(&mut order);
+    order.into_iter().map(|v| v as usize).collect()
 }
 
+/// Parts at least this large split their two halves between threads.
+const PARALLEL_PART: usize = 2048;
+
 struct Dissection<'a, const D: usize> {
-    xadj: Vec<usize>,
-    adj: Vec<u32>,
+    col_ptr: &'a [usize],
+    row_idx: &'a [usize],
     points: &'a [Vector<D>],
-    /// Scratch marks: 1 for the lower half, 2 for the upper half, 0 otherwise.
-    side: Vec<u8>,
-    order: Vec<usize>,
+    /// Marks of the vertices: the label of the lower half, of the upper half or of the
+    /// separator of the part being split. Every split takes three fresh labels from
+    /// `labels`, so marks left by other parts (finished, or being split by other threads)
+    /// never match, and nothing is cleared.
+    side: Vec<AtomicU32>,
+    labels: AtomicU32,
     leaf: usize,
 }
 
 impl<const D: usize> Dissection<'_, D> {
-    fn dissect(&mut self, mut nodes: Vec<u32>) {
+    /// Orders the part `nodes` in place: `nodes[k]` becomes the vertex eliminated k-th of
+    /// the part. (The result depends on the part's set of vertices only, not on their
+    /// arrangement.)
+    fn dissect(&self, nodes: &mut [u32]) {
         if nodes.len() <= self.leaf {
             nodes.sort_unstable();
-            self.order.extend(nodes.iter().map(|&v| v as usize));
             return;
         }
         // Widest axis of this part.
         let mut lo = [f64::INFINITY; D];
         let mut hi = [f64::NEG_INFINITY; D];
-        for &v in &nodes {
+        for &v in nodes.iter() {
             let p = &self.points[v as usize];
             for a in 0..D {
                 lo[a] = lo[a].min(p[a]);
@@ -105,44 +90,49 @@ impl<const D: usize> Dissection<'_, D> {
                 .total_cmp(&points[v as usize][axis])
                 .then(u.cmp(&v))
         });
-        let (lower, upper) = nodes.split_at(mid);
-        for &v in lower {
-            self.side[v as usize] = 1;
+        let lower = self.labels.fetch_add(3, Relaxed);
+        let (upper, cut) = (lower + 1, lower + 2);
+        let side = &self.side;
+        for (k, &v) in nodes.iter().enumerate() {
+            side[v as usize].store(if k < mid { lower } else { upper }, Relaxed);
         }
-        for &v in upper {
-            self.side[v as usize] = 2;
-        }
-        // Separator: the vertices of the upper half coupled to the lower half.
-        let mut rest = Vec::with_capacity(upper.len());
-        let mut separator = Vec::new();
-        for &v in upper {
-            let v_us = v as usize;
-            let touches = self.adj[self.xadj[v_us]..self.xadj[v_us + 1]]
-                .iter()
-                .any(|&u| self.side[u as usize] == 1);
-            if touches {
-                separator.push(v);
-            } else {
-                rest.push(v);
+        // Separator: the vertices of the upper half coupled to the lower half, found from
+        // the stored entries of the part's columns (each coupling is stored once).
+        for &c in nodes.iter() {
+            let c = c as usize;
+            let sc = side[c].load(Relaxed);
+            for &r in &self.row_idx[self.col_ptr[c]..self.col_ptr[c + 1]] {
+                let sr = side[r].load(Relaxed);
+                if sc == lower && sr == upper {
+                    side[r].store(cut, Relaxed);
+                } else if sc == upper && sr == lower {
+                    side[c].store(cut, Relaxed);
+                    break;
+                }
             }
         }
-        let lower = lower.to_vec();
-        for &v in &nodes {
-            self.side[v as usize] = 0;
+        // The upper half: the rest first, then the separator.
+        let (lower_half, upper_half) = nodes.split_at_mut(mid);
+        let mut rest = 0;
+        for k in 0..upper_half.len() {
+            if side[upper_half[k] as usize].load(Relaxed) == upper {
+                upper_half.swap(rest, k);
+                rest += 1;
+            }
         }
-        drop(nodes);
-        if rest.is_empty() {
+        if rest == 0 {
             // No separation possible (a dense clique): order the part as it stands.
-            let mut all = lower;
-            all.extend_from_slice(&separator);
-            all.sort_unstable();
-            self.order.extend(all.iter().map(|&v| v as usize));
+            nodes.sort_unstable();
             return;
         }
-        self.dissect(lower);
-        self.dissect(rest);
+        let (rest_half, separator) = upper_half.split_at_mut(rest);
+        if mid >= PARALLEL_PART / 2 {
+            rayon::join(|| self.dissect(lower_half), || self.dissect(rest_half));
+        } else {
+            self.dissect(lower_half);
+            self.dissect(rest_half);
+        }
         separator.sort_unstable();
-        self.order.extend(separator.iter().map(|&v| v as usize));
     }
 }
 
@@ -213,6 +203,157 @@ mod tests {
             col_ptr.push(row_idx.len());
         }
         (col_ptr, row_idx, pts)
+    }
+
+    /// The dissection as it was before it ran in place and in parallel (a full adjacency,
+    /// new vectors per part): the reference the order must match exactly.
+    fn reference_dissection<const D: usize>(
+        n: usize,
+        col_ptr: &[usize],
+        row_idx: &[usize],
+        points: &[Vector<D>],
+        leaf: usize,
+    ) -> Vec<usize> {
+        let mut adj = vec![Vec::new(); n];
+        for c in 0..n {
+            for &r in &row_idx[col_ptr[c]..col_ptr[c + 1]] {
+                if r != c {
+                    adj[r].push(c);
+                    adj[c].push(r);
+                }
+            }
+        }
+        fn dissect<const D: usize>(
+            nodes: Vec<usize>,
+            adj: &[Vec<usize>],
+            points: &[Vector<D>],
+            side: &mut [u8],
+            leaf: usize,
+            order: &mut Vec<usize>,
+        ) {
+            let mut nodes = nodes;
+            if nodes.len() <= leaf {
+                nodes.sort_unstable();
+                order.extend(nodes);
+                return;
+            }
+            let mut lo = [f64::INFINITY; D];
+            let mut hi = [f64::NEG_INFINITY; D];
+            for &v in &nodes {
+                for a in 0..D {
+                    lo[a] = lo[a].min(points[v][a]);
+                    hi[a] = hi[a].max(points[v][a]);
+                }
+            }
+            let axis = (0..D)
+                .max_by(|&a, &b| (hi[a] - lo[a]).total_cmp(&(hi[b] - lo[b])))
+                .unwrap();
+            let mid = nodes.len() / 2;
+            nodes.select_nth_unstable_by(mid, |&u, &v| {
+                points[u][axis].total_cmp(&points[v][axis]).then(u.cmp(&v))
+            });
+            let (lower, upper) = nodes.split_at(mid);
+            lower.iter().for_each(|&v| side[v] = 1);
+            let (mut rest, mut separator) = (Vec::new(), Vec::new());
+            for &v in upper {
+                if adj[v].iter().any(|&u| side[u] == 1) {
+                    separator.push(v);
+                } else {
+                    rest.push(v);
+                }
+            }
+            let lower = lower.to_vec();
+            lower.iter().for_each(|&v| side[v] = 0);
+            if rest.is_empty() {
+                let mut all = lower;
+                all.extend(separator);
+                all.sort_unstable();
+                order.extend(all);
+                return;
+            }
+            dissect(lower, adj, points, side, leaf, order);
+            dissect(rest, adj, points, side, leaf, order);
+            separator.sort_unstable();
+            order.extend(separator);
+        }
+        let mut order = Vec::new();
+        let mut side = vec![0u8; n];
+        dissect(
+            (0..n).collect(),
+            &adj,
+            points,
+            &mut side,
+            leaf.max(1),
+            &mut order,
+        );
+        order
+    }
+
+    #[test]
+    fn nested_dissection_matches_the_reference_on_any_thread_count() {
+        // Grids with short and wide stencils, a periodic seam, a jittered lattice, two
+        // components, and a clique (no separator possible).
+        let mut cases = vec![grid(40), wide_grid(120, 5.0), wide_grid(37, 2.5)];
+        let (cp, ri, mut pts) = wide_grid(90, 3.0);
+        for (i, p) in pts.iter_mut().enumerate() {
+            p[0] += 0.3 * ((i as f64) * 1.7).sin();
+            p[1] += 0.3 * ((i as f64) * 2.3).cos();
+        }
+        cases.push((cp, ri, pts));
+        let (m, w) = (60usize, 3usize);
+        let (mut cp, mut ri) = (vec![0], Vec::new());
+        for c in 0..m * m {
+            for r in c..m * m {
+                // Periodic in x: column m − 1 is coupled to column 0.
+                let dx = (r % m).abs_diff(c % m);
+                if dx.min(m - dx) <= w && (r / m).abs_diff(c / m) <= w {
+                    ri.push(r);
+                }
+            }
+            cp.push(ri.len());
+        }
+        cases.push((cp, ri, wide_grid(m, 1.0).2));
+        let (cp, ri, pts) = grid(30);
+        let (n, k) = (cp.len() - 1, cp[cp.len() - 1]);
+        let (mut cp2, mut ri2) = (cp.clone(), ri.clone());
+        cp2.extend(cp[1..].iter().map(|p| p + k));
+        ri2.extend(ri.iter().map(|r| r + n));
+        let pts2 = pts.iter().chain(&pts).copied().collect();
+        cases.push((cp2, ri2, pts2));
+        let q = 80;
+        let (mut cp, mut ri) = (vec![0], Vec::new());
+        for c in 0..q {
+            ri.extend(c..q);
+            cp.push(ri.len());
+        }
+        cases.push((
+            cp,
+            ri,
+            (0..q).map(|i| Vector::<2>::new(i as f64, 0.0)).collect(),
+        ));
+        let one = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .unwrap();
+        let three = rayon::ThreadPoolBuilder::new()
+            .num_threads(3)
+            .build()
+            .unwrap();
+        for (cp, ri, pts) in &cases {
+            let n = cp.len() - 1;
+            for leaf in [1, 16, DEFAULT_LEAF] {
+                let want = reference_dissection(n, cp, ri, pts, leaf);
+                assert_eq!(nested_dissection(n, cp, ri, pts, leaf), want);
+                assert_eq!(
+                    one.install(|| nested_dissection(n, cp, ri, pts, leaf)),
+                    want
+                );
+                assert_eq!(
+                    three.install(|| nested_dissection(n, cp, ri, pts, leaf)),
+                    want
+                );
+            }
+        }
     }
 
     fn laplacian_like(col_ptr: &[usize], row_idx: &[usize]) -> crate::linalg::SymmetricMatrix {
