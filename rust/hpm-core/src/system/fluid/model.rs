@@ -394,15 +394,15 @@ pub fn newton_pattern<const D: usize>(
     geom: &Geometry<D>,
     n_mobile: usize,
 ) -> SymmetricMatrix {
-    // Each row is marked when first reached through a common neighbour, so only the
-    // distinct rows of a column (about a tenth of the neighbour-of-neighbour visits) are
-    // kept and sorted.
-    let cols: Vec<Vec<usize>> = (0..n_mobile)
+    // A few runs of columns in parallel, each into one array of rows: a row is marked when
+    // first reached through a common neighbour, so only a column's distinct rows are kept.
+    let parts: Vec<(Vec<usize>, Vec<usize>, Vec<usize>)> = (0..n_mobile)
         .into_par_iter()
-        .map_init(
-            || vec![usize::MAX; n_mobile],
-            |mark, i| {
-                let mut rows = Vec::with_capacity(64);
+        .with_min_len(n_mobile.div_ceil(4 * rayon::current_num_threads()).max(1))
+        .fold(
+            || (vec![usize::MAX; n_mobile], Vec::new(), Vec::new()),
+            |(mut mark, mut rows, mut lens), i| {
+                let from = rows.len();
                 for si in nl.range(i) {
                     let k = nl.index[si] as usize;
                     if k >= n_mobile || (k != i && geom.w[si] == 0.0) {
@@ -420,25 +420,25 @@ pub fn newton_pattern<const D: usize>(
                         }
                     }
                 }
-                rows.sort_unstable();
-                rows
+                rows[from..].sort_unstable();
+                debug_assert_eq!(rows.get(from), Some(&i));
+                lens.push(rows.len() - from);
+                (mark, rows, lens)
             },
         )
         .collect();
-    let mut m = SymmetricMatrix {
-        n: n_mobile,
-        ..Default::default()
-    };
-    m.col_ptr.reserve(n_mobile + 1);
-    m.col_ptr.push(0);
-    for (i, c) in cols.iter().enumerate() {
-        m.diag.push(m.row_idx.len());
-        debug_assert_eq!(c.first(), Some(&i));
-        m.row_idx.extend_from_slice(c);
-        m.col_ptr.push(m.row_idx.len());
+    let mut col_ptr = vec![0];
+    for &len in parts.iter().flat_map(|p| &p.2) {
+        col_ptr.push(col_ptr[col_ptr.len() - 1] + len);
     }
-    m.values = vec![0.0; m.row_idx.len()];
-    m
+    let row_idx = parts.iter().map(|p| &p.1[..]).collect::<Vec<_>>().concat();
+    SymmetricMatrix {
+        n: n_mobile,
+        diag: col_ptr[..n_mobile].to_vec(),
+        values: vec![0.0; row_idx.len()],
+        col_ptr,
+        row_idx,
+    }
 }
 
 /// Fills the values of `A = G M⁻¹ Gᵀ` (constraints masked by `active`: an inactive
