@@ -655,15 +655,24 @@ def test_every_front_takes_the_cores_one_set_of_solver_defaults() -> None:
     ):
         assert bare[key] == kw[key], key
     # The command line: each fluid scene's flags at their defaults are FluidOptions with the
-    # scene's declared overrides and nothing else.
+    # runs' shared overrides (the Newton tolerance from the energy budget), the scene's
+    # declared overrides and its default preset's support and core, and nothing else.
+    assert (
+        options.SCENE_OPTIONS == {"tolerance": options.SCENE_TOLERANCE}
+        and options.SCENE_TOLERANCE == 1e-8
+    )
     for spec, own in (
         (scenes.SCENES["standing-wave"], standing_wave.DEFAULTS),
         (scenes.SCENES["dam-break"], dam_break.DEFAULTS),
     ):
         params = spec.run_parameters(scene_parser(spec).parse_args([]))
         got = options.from_params(FluidOptions, params)
-        assert options.to_params(got) == {**options.to_params(d), **own}, spec.name
-    # The builders run with the same options as their scene's command line.
+        preset = options.preset_options(spec.default_preset, params["dx"], params["dt"])
+        want = {**options.to_params(d), **options.SCENE_OPTIONS, **own, **preset}
+        assert options.to_params(got) == want, spec.name
+    assert scenes.SCENES["standing-wave"].default_preset == options.DEFAULT_PRESET == "accurate"
+    # The builders run with the core's options and the scene's own overrides (the preset
+    # and the runs' tolerance are the command line's).
     info = scenes.standing_wave_simulation(spacing=0.1, dt=2e-3).info()
     for key in ("tolerance", "single_precision_factor", "kernel", "support"):
         assert info[key] == kw[key], key

@@ -18,7 +18,8 @@ from hpm_rs import cli
 from hpm_rs.io.checkpoint import CHECKPOINT, load_checkpoint
 from hpm_rs.scenes import standing_wave_simulation
 
-TINY = ["--dx", "0.04", "--dt", "2e-3", "--quiet", "--output-every-s", "0.01"]
+# The paper's preset (from the square lattice): these tests are about checkpoints.
+TINY = ["--dx", "0.04", "--dt", "2e-3", "--quiet", "--output-every-s", "0.01", "--preset", "paper"]
 
 
 def _sim(dt: float = 2e-3, threads: int = 1) -> object:
@@ -163,6 +164,8 @@ def test_a_relaxed_set_is_taken_from_another_run_with_other_solver_costs_only(
         standing_wave_simulation(**kw, relaxed_from=tmp_path / "missing.npz")
     # On the command line: a one-line message and exit status 2.
     base = ["run", "standing-wave", "--dx", "0.1", "--dt", "4e-3", "--t-end", "0.008"]
+    # The builders' set-up (the paper's support, no core, the core's Newton tolerance).
+    base += ["--preset", "paper", "--tolerance", "1e-10"]
     base += ["--lattice", "relaxed", "--relax-time", "0.4", "--quiet"]
     code = cli.main([*base, "--relaxed-from", str(theirs), "--out", str(tmp_path / "run")])
     assert code == 2
@@ -232,6 +235,8 @@ def test_periodic_checkpoints_and_a_failed_step_keep_the_last_good_state(
             "0.04",
             "--dt",
             "0.2",
+            "--preset",
+            "paper",  # from the lattice: the failure is the run's, not the relaxation's
             "--t-end",
             "2",
             "--quiet",

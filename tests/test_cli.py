@@ -135,13 +135,23 @@ def test_the_accurate_preset_sets_support_lattice_and_core_and_flags_override_it
     p = json.loads((out / "summary.json").read_text())["parameters"]
     assert (p["support"], p["lattice"], p["core_pressure"]) == (3.0, "square", 0.0)
     out = tmp_path / "paper"
-    assert cli.main([*base, "--out", str(out)]) == 0
+    assert cli.main([*base, "--preset", "paper", "--out", str(out)]) == 0
     p = json.loads((out / "summary.json").read_text())["parameters"]
     assert (p["preset"], p["support"], p["lattice"], p["core_pressure"]) == (
         "paper",
         2.5,
         "square",
         0.0,
+    )
+    # Without --preset: the accurate set-up, the default.
+    out = tmp_path / "default"
+    assert cli.main([*base, "--out", str(out)]) == 0
+    p = json.loads((out / "summary.json").read_text())["parameters"]
+    assert (p["preset"], p["support"], p["lattice"], p["core_radius"]) == (
+        "accurate",
+        4.0,
+        "relaxed",
+        0.5,
     )
 
 
@@ -185,7 +195,9 @@ def _runs_by_flags(
 def test_the_solve_options_reach_the_solver_and_keep_the_trajectory(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
+    # From the square lattice (the paper's preset): the runs differ only in the flag.
     base = ["run", "standing-wave", "--dx", "0.05", "--t-end", "0.04", "--quiet"]
+    base += ["--preset", "paper"]
     runs = _runs_by_flags(
         tmp_path,
         base,
@@ -235,7 +247,9 @@ def test_the_solve_options_reach_the_solver_and_keep_the_trajectory(
 def test_the_skin_is_a_flag_whose_scene_default_fits_the_flow(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
+    # From the square lattice (the paper's preset): the runs differ only in the flag.
     base = ["run", "standing-wave", "--dx", "0.05", "--t-end", "0.04", "--quiet"]
+    base += ["--preset", "paper"]
     runs = _runs_by_flags(tmp_path, base, {"default": [], "wide": ["--skin", "0.3"]})
     thin, wide = runs["default"][0], runs["wide"][0]
     # The standing wave's particles move little per step: it defaults to the thin skin.

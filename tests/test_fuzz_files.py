@@ -42,7 +42,10 @@ JSON = st.recursive(
 @pytest.fixture(scope="module")
 def base(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("base") / "run"
+    # From the square lattice (the paper's preset): a crafted checkpoint that loses the
+    # relaxed start would otherwise relax again on every resume.
     argv = ["run", "standing-wave", "--dx", "0.1", "--dt", "4e-3", "--t-end", "0.008"]
+    argv += ["--preset", "paper"]
     assert cli.main([*argv, "--quiet", "--out", str(out)]) == 0
     return out
 

@@ -18,6 +18,11 @@ def test_stress_battery_on_a_coarse_standing_wave(tmp_path: Path) -> None:
         "stress",
         "standing-wave",
         *SMALL,
+        # The integrator's own exactness: the paper's lattice and the core's tolerance.
+        "--preset",
+        "paper",
+        "--tolerance",
+        "1e-10",
         "--reverse-steps",
         "50",
         "--long-t",
@@ -97,7 +102,9 @@ def test_stress_runs_on_a_scene_file(tmp_path: Path, capsys: pytest.CaptureFixtu
     assert cli.main(args) == 0
     res = json.loads((out / "stress.json").read_text())
     assert res["parameters"]["dx"] == 0.1 and res["parameters"]["dt"] == 4e-3
-    assert res["reversibility_error"] < 9e-10  # measured 3.0e-10 spacings (moved 0.55)
+    # The scene's defaults: undone to the Newton tolerance 1e-8 grown by the particles' chaos
+    # (measured 5.8e-8 spacings).
+    assert res["reversibility_error"] < 2e-7
     bad = tmp_path / "bad.toml"
     bad.write_text("[scene]\nname = 'standing-wave'\nbogus = 1\n")
     assert cli.main(["stress", str(bad), "--out", str(out)]) == 2

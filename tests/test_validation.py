@@ -25,20 +25,24 @@ def _trough_time(out: Path) -> float:
 
 
 @pytest.mark.parametrize(
-    ("dx", "bound"),
+    ("dx", "preset", "bound"),
     [
-        (0.05, 0.05),  # measured: 2.4 % short
-        (0.04, 0.02),  # measured: 0.4 % long
+        (0.05, "paper", 0.05),  # measured: 2.4 % short
+        (0.04, "paper", 0.02),  # measured: 0.4 % long
+        # The default: support 4 dx is 0.16 m here, 8 % of the wavelength, and slows the
+        # wave (measured: 3.0 % long).
+        (0.04, "accurate", 0.06),
     ],
 )
 def test_the_standing_wave_period_meets_linear_theory(
-    dx: float, bound: float, tmp_path: Path
+    dx: float, preset: str, bound: float, tmp_path: Path
 ) -> None:
-    # A wave of half the paper's amplitude (kA = 0.16), from the paper's set-up at coarse
-    # spacings: the centre starts in a trough, and the next trough comes one period later,
-    # T = 2π/ω with ω² = g k tanh kh (1.134 s for h = 1 m, λ = 2 m).
+    # A wave of half the paper's amplitude (kA = 0.16) at coarse spacings: the centre
+    # starts in a trough, and the next trough comes one period later, T = 2π/ω with
+    # ω² = g k tanh kh (1.134 s for h = 1 m, λ = 2 m).
     out = tmp_path / "wave"
     args = ["--dx", str(dx), "--dt", "2e-3", "--amplitude", "0.05", "--t-end", "1.4"]
+    args += ["--preset", preset]
     args += ["--output-every-s", "0.01", "--threads", "2", "--quiet", "--out", str(out)]
     assert cli.main(["run", "standing-wave", *args]) == 0
     period = theory.period(1.0, 2.0)

@@ -113,10 +113,11 @@ def test_the_summary_reports_the_nonlinear_error_for_each_case(
 
 
 def test_a_family_member_through_the_run_loop(tmp_path: Path) -> None:
-    # h = 0.75 m, A = 0.075 m (kA = 0.24) from the scene's defaults (the paper's set-up,
-    # dt 1e-3 s) at dx 0.04 for two periods (T = 1.144 s): 938 particles, 2300 steps,
-    # 32 s of stepping on one thread of a shared machine (36 s in all). The square
-    # lattice's centre column starts at −0.07 m instead of −0.075 m (0.07 A).
+    # h = 0.75 m, A = 0.075 m (kA = 0.24) from the scene's defaults (the accurate preset:
+    # a relaxed start, support 4 dx, the core; dt 1e-3 s, Newton tolerance 1e-8) at dx 0.04
+    # for two periods (T = 1.144 s): 950 particles, 2,000 relaxation and 2,300 steps, 63 s
+    # on one thread of a shared machine (20 s of it relaxing). The paper's preset gave
+    # RMS/A 0.165 and an energy error of 3.66e-4 here.
     import hpm_rs
 
     summary = hpm_rs.run_scene(
@@ -131,6 +132,7 @@ def test_a_family_member_through_the_run_loop(tmp_path: Path) -> None:
     entry = summary["rms_error_over_amplitude"]["0-3.4s"]
     assert entry["t_max"] == pytest.approx(2.3)
     assert entry["nonlinear"] is not None
-    assert entry["nonlinear"] < 0.5  # measured 0.165 (second order 0.172, linear 0.199)
-    assert summary["energy_error_max"] < 1.1e-3  # measured 3.66e-4
-    assert summary["constraint_energy_max"] < 1.3e-8  # measured 4.3e-9
+    assert summary["parameters"]["preset"] == "accurate"
+    assert entry["nonlinear"] < 0.2  # measured 0.094 (second order 0.110, linear 0.148)
+    assert summary["energy_error_max"] < 3.5e-5  # measured 1.12e-5
+    assert summary["constraint_energy_max"] < 1e-6  # measured 3.3e-7 (tolerance 1e-8)

@@ -27,9 +27,13 @@ from typing import Any, TypeVar
 from . import _core
 
 __all__ = [
+    "DEFAULT_PRESET",
     "FRAME_FORMATS",
     "FREE_SURFACES",
     "KERNELS",
+    "PRESETS",
+    "SCENE_OPTIONS",
+    "SCENE_TOLERANCE",
     "SOLVE_PRECISIONS",
     "FluidOptions",
     "RunOptions",
@@ -37,6 +41,7 @@ __all__ = [
     "from_namespace",
     "from_params",
     "parse_formats",
+    "preset_options",
     "to_params",
 ]
 
@@ -48,6 +53,43 @@ SOLVE_PRECISIONS = ("double", "single", "single-factor")
 """Values of ``solve_precision``: the precision of the Cholesky solves, and of the
 factorisation too for ``single-factor``."""
 FRAME_FORMATS = ("vtk", "hdf5")
+
+SCENE_TOLERANCE = 1e-8
+"""The fluid scenes' Newton tolerance on ``max|g_i|/V_i``, from an energy budget. Stopping
+at ``τ`` leaves the energy ``Σ|λ_i g_i| ≤ τ Σ|λ_i| V_i`` in the state (the diagnostics'
+``constraint_energy``); over 5 s of the standing wave at dx 0.02 it stayed below 3.5e-7 of
+the wave energy at 1e-8 (2.4e-8 at 1e-9, 6.4e-6 at 1e-7), 300 times under the strictest
+energy target (1e-4), with the energy error unchanged from 1e-10's to 2e-4 of itself and
+27 % fewer Newton iterations (``docs/results.md``, *The Newton tolerance from an energy
+budget*). The core's own default, which ``hpm_rs.Simulation`` and the scene builders take,
+stays 1e-10."""
+SCENE_OPTIONS: dict[str, Any] = {"tolerance": SCENE_TOLERANCE}
+"""What every fluid scene's run (``hpm-rs run``, ``run_scene``, scene files) takes over the
+:class:`FluidOptions` defaults, under the scene's own :attr:`fluid_defaults`."""
+
+PRESETS = ("accurate", "paper")
+"""Named set-ups of the fluid scenes (``--preset``; ``preset`` in a scene file)."""
+DEFAULT_PRESET = "accurate"
+"""The set-up of a fluid scene run without ``--preset``: the one that meets the accuracy
+targets (``docs/results.md``); ``paper`` is the paper's set-up."""
+PRESET_FIELDS = ("support", "core_radius", "core_pressure")
+"""The :class:`FluidOptions` fields a preset sets (explicit values override it)."""
+
+
+def preset_options(name: str, dx: float, dt: float, density: float = 1000.0) -> dict[str, float]:
+    """The fluid options of preset ``name`` at spacing ``dx`` and step ``dt``.
+
+    ``accurate``: support 4 dx and a core repulsion of radius 0.5 dx whose pressure
+    ``ρ (dx/2)² / (100 dt²)`` puts its pair frequency at ``ω·dt ≈ 0.5`` (``ω² = 24 P/(ρ
+    r_c²)``; 250 Pa at dx 0.01 and dt 1e-3). ``paper``: support 2.5 dx, no core (Suzuki &
+    Koshizuka's set-up). The standing wave adds its start (relaxed or the square lattice).
+    """
+    if name == "paper":
+        return {"support": 2.5, "core_radius": 0.0, "core_pressure": 0.0}
+    if name == "accurate":
+        pressure = density * (0.5 * dx) ** 2 / (100.0 * dt * dt)
+        return {"support": 4.0, "core_radius": 0.5, "core_pressure": pressure}
+    raise ValueError(f"preset must be one of {', '.join(PRESETS)}, got {name!r}")
 
 
 def _precision(defaults: Mapping[str, Any]) -> str:
@@ -287,7 +329,7 @@ def add_arguments(
         kw: dict[str, Any] = {
             "dest": f.name,
             "default": None if f.name in leave else default,
-            "help": f"{f.metadata['help']} ({shown})",
+            "help": f"{f.metadata['help']} ({'from --preset' if f.name in leave else shown})",
         }
         if f.metadata.get("choices") is not None:
             kw["choices"] = f.metadata["choices"]

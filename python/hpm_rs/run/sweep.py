@@ -32,7 +32,7 @@ from tqdm import tqdm
 
 from .. import scenes
 from ..util import atomic_write, describe, error
-from .runner import run
+from .runner import run, scene_parameters
 
 __all__ = ["SweepError", "configurations", "parse_grid", "resolve", "run_one", "sweep"]
 
@@ -244,7 +244,13 @@ def sweep(
     jobs = []
     for k, overrides in enumerate(configs):
         name = _config_name(k, overrides)
-        params = {**base, **overrides, "threads": threads, "frames_every": 0.0}
+        fixed = {"threads": threads, "frames_every": 0.0}
+        if scenes.SCENES.get(scene) is spec:
+            # Through the scene's flags, as hpm-rs run resolves them: what a preset derives
+            # from the spacing and the step (the core's pressure) follows the swept values.
+            params = scene_parameters(spec, {**overrides, **fixed})
+        else:
+            params = {**base, **overrides, **fixed}
         params["out"] = str(root / "runs" / name)
         jobs.append((name, overrides, params))
 

@@ -194,6 +194,10 @@ class DamBreak(FluidSceneSpec):
     default_output_every = 0.005
     default_frames_every = 0.01
     fluid_defaults = DEFAULTS
+    default_preset = "paper"
+    """Support 4 dx fails here: Newton diverges within 0.15 s with or without the core, at
+    dt 5e-4 and 2.5e-4; support 3 follows Martin & Moyce less closely than 2.5 and the core
+    changes nothing (``docs/results.md``, *The accurate set-up as the default*)."""
 
     def add_arguments(self, parser: argparse.ArgumentParser) -> None:
         parser.add_argument("--dim", type=int, choices=(2, 3), default=2, help="dimension (2)")
@@ -220,7 +224,8 @@ class DamBreak(FluidSceneSpec):
             "tank_ratio": args.tank_ratio,
             "wall_ratio": args.wall_ratio,
             "depth": args.depth,
-            **options.to_params(options.from_namespace(FluidOptions, args)),
+            **options.to_params(self.fluid_from_args(args, args.dx, getattr(args, "dt", None))),
+            "preset": args.preset,
         }
 
     def count_particles(self, params: dict[str, Any]) -> int | None:

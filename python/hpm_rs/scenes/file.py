@@ -64,6 +64,12 @@ SCENE_KEYS = {
     "box_lo",
     "box_hi",
 }
+DEFAULT_DT = 1e-3
+"""A custom scene's time step when its ``[run]`` table gives none, s."""
+FILE_PRESET = "paper"
+"""A custom fluid scene's ``preset`` when ``[solver]`` names none. Its blocks start on a
+lattice with the unilateral surface, as the dam break does, where support 4 dx makes
+Newton diverge (``docs/results.md``); ``preset = "accurate"`` asks for it."""
 FILE_DEFAULTS: dict[str, Any] = {"free_surface": "unilateral"}
 """A custom scene's own defaults of :class:`~hpm_rs.options.FluidOptions` (``[solver]``)."""
 CUSTOM_TABLES = {
@@ -80,18 +86,36 @@ CUSTOM_TABLES = {
 }
 
 
-def _solver(doc: Doc, table: dict[str, Any]) -> dict[str, Any]:
-    """The ``[solver]`` table: the fields of :class:`~hpm_rs.options.FluidOptions`, each
-    checked where it stands."""
-    names = [f for f in FluidOptions.__dataclass_fields__]
+def _solver(
+    doc: Doc, table: dict[str, Any], dx: float, dt: float, density: float, fluid: bool
+) -> dict[str, Any]:
+    """The ``[solver]`` table: ``preset`` (:data:`~hpm_rs.options.PRESETS`, default
+    :data:`FILE_PRESET`) and the fields of
+    :class:`~hpm_rs.options.FluidOptions`, each checked where it stands. In a ``fluid``
+    scene the preset fills the support and the core repulsion that the table leaves out,
+    at spacing ``dx`` and step ``dt``, and the Newton tolerance is the fluid scenes'
+    (:data:`~hpm_rs.options.SCENE_OPTIONS`); elastic bodies take the fields' own defaults."""
+    names = ["preset", *FluidOptions.__dataclass_fields__]
     known_keys(doc, ("solver",), table, names)
-    for name, value in table.items():
+    fields = dict(table)
+    preset = string(doc, ("solver", "preset"), fields.pop("preset", FILE_PRESET))
+    if preset not in options.PRESETS:
+        allowed = ", ".join(repr(p) for p in options.PRESETS)
+        raise doc.fail(("solver", "preset"), f"must be one of {allowed}, got {preset!r}")
+    defaults = {**options.SCENE_OPTIONS, **FILE_DEFAULTS} if fluid else FILE_DEFAULTS
+    for name, value in fields.items():
         try:
-            options.from_params(FluidOptions, {name: value}, FILE_DEFAULTS)
+            options.from_params(FluidOptions, {name: value}, defaults)
         except ValueError as exc:
             text = str(exc)
             raise doc.fail(("solver", name), text.removeprefix(f"{name} ")) from None
-    return options.to_params(options.from_params(FluidOptions, table, FILE_DEFAULTS))
+    if not fluid:
+        if "preset" in table:
+            raise doc.fail(("solver", "preset"), "a preset sets up a fluid; this scene has none")
+        return options.to_params(options.from_params(FluidOptions, fields, FILE_DEFAULTS))
+    fill = options.preset_options(preset, dx, dt, density)
+    solver = options.from_params(FluidOptions, {**fill, **fields}, defaults)
+    return {**options.to_params(solver), "preset": preset}
 
 
 def custom_parameters(doc: Doc, data: dict[str, Any], base_dir: Path) -> dict[str, Any]:
@@ -123,7 +147,12 @@ def custom_parameters(doc: Doc, data: dict[str, Any], base_dir: Path) -> dict[st
         raise doc.fail(("scene", "periodic"), "periodic axes need box_lo and box_hi")
 
     solver_t = table_of(doc, ("solver",), data.get("solver", {}))
-    solver = _solver(doc, solver_t)
+    # The preset's core pressure follows the time step: the [run] table's when it gives a
+    # number (the run's checks come later), else the scenes' default.
+    run_dt = data.get("run", {}).get("dt") if isinstance(data.get("run"), dict) else None
+    dt = float(run_dt) if isinstance(run_dt, (int, float)) and run_dt > 0 else DEFAULT_DT
+    fluid = bool(data.get("fluid_block")) or bool(data.get("particles"))
+    solver = _solver(doc, solver_t, dx, dt, density, fluid)
     layers_default = math.ceil(float(solver["support"]))
 
     blocks = []
@@ -321,7 +350,9 @@ def as_tables(params: dict[str, Any]) -> dict[str, Any]:
                 scene[k] = params[k]
         data: dict[str, Any] = {
             "scene": scene,
-            "solver": {k: params[k] for k in FluidOptions.__dataclass_fields__ if k in params},
+            "solver": {
+                k: params[k] for k in ("preset", *FluidOptions.__dataclass_fields__) if k in params
+            },
             "fluid_block": [
                 {"lo": b["lo"], "hi": b["hi"], "velocity": b["velocity"]}
                 for b in params["fluid_blocks"]
@@ -374,7 +405,8 @@ class FileScene(FluidSceneSpec):
 
     name = "file"
     description = "a custom scene from a TOML scene file"
-    default_dt = 1e-3
+    default_dt = DEFAULT_DT
+    default_preset = FILE_PRESET
     default_t_end = 1.0
     default_output_every = 0.01
     default_frames_every = 0.0

@@ -79,22 +79,52 @@ def particle_simulation(
 
 
 class FluidSceneSpec(SceneSpec):
-    """A fluid scene: the flags of :class:`~hpm_rs.options.FluidOptions` (with the scene's
-    own defaults in :attr:`fluid_defaults`), snapshots with the particle kinds and the
-    pressure."""
+    """A fluid scene: ``--preset`` and the flags of :class:`~hpm_rs.options.FluidOptions`
+    (with the scene's own defaults in :attr:`fluid_defaults`), snapshots with the particle
+    kinds and the pressure."""
 
     fluid_defaults: ClassVar[dict[str, Any]] = {}
     """The scene's defaults of :class:`~hpm_rs.options.FluidOptions` fields."""
-    fluid_left: tuple[str, ...] = ()
-    """Fluid flags whose default the scene fills from its other flags (a preset)."""
+    fluid_left: tuple[str, ...] = options.PRESET_FIELDS
+    """Fluid flags whose default the scene fills from its other flags (the preset)."""
+    preset_help: ClassVar[str] = ""
+    """What the scene's presets set besides the fluid options (the standing wave's start)."""
+    default_preset: ClassVar[str] = options.DEFAULT_PRESET
+    """The scene's ``--preset`` when none is given: the most exact set-up per unit of run
+    time that the scene's measurements support (``docs/results.md``)."""
 
     def add_fluid_arguments(self, parser: argparse.ArgumentParser) -> None:
         group = parser.add_argument_group("fluid and solver options")
-        options.add_arguments(group, FluidOptions, self.fluid_defaults, leave=self.fluid_left)
+        group.add_argument(
+            "--preset",
+            choices=options.PRESETS,
+            default=self.default_preset,
+            help="accurate: support 4 dx and a core repulsion of radius 0.5 dx and pressure "
+            f"ρ(dx/2)²/(100 dt²){self.preset_help}, the set-up that meets the accuracy "
+            "targets; paper: the paper's set-up, support 2.5 dx and no core. Flags given "
+            "explicitly override the preset; --support, --core-radius and --core-pressure "
+            f"default to it ({self.default_preset})",
+        )
+        options.add_arguments(group, FluidOptions, self.run_defaults_fluid(), leave=self.fluid_left)
+
+    def run_defaults_fluid(self) -> dict[str, Any]:
+        """The defaults of a run's fluid options: the fluid scenes' shared ones
+        (:data:`~hpm_rs.options.SCENE_OPTIONS`) under the scene's own."""
+        return {**options.SCENE_OPTIONS, **self.fluid_defaults}
+
+    def fluid_from_args(
+        self, args: argparse.Namespace, dx: float, dt: float | None, density: float = 1000.0
+    ) -> FluidOptions:
+        """The fluid options of parsed flags: explicit flags, else the preset's values at
+        spacing ``dx`` and step ``dt`` (the scene's default step when ``None``), else the
+        scene's defaults."""
+        step = self.default_dt if dt is None else dt
+        preset = options.preset_options(args.preset, dx, step, density)
+        return options.from_namespace(FluidOptions, args, **{**self.run_defaults_fluid(), **preset})
 
     def fluid(self, params: dict[str, Any]) -> FluidOptions:
         """The checked fluid options of a parameter dict."""
-        return options.from_params(FluidOptions, params, self.fluid_defaults)
+        return options.from_params(FluidOptions, params, self.run_defaults_fluid())
 
     def snapshot(self, sim: Any, params: dict[str, Any], t_nominal: float) -> dict[str, Any]:
         snap = super().snapshot(sim, params, t_nominal)

@@ -44,8 +44,8 @@ SNAPSHOT_TIMES = (0.3, 0.6, 0.9, 1.1, 1.7)
 RMS_WINDOWS = (3.4, 5.0)
 """Upper ends of the windows ``[0, t_max]`` of the RMS errors against theory, s."""
 
-PRESETS = ("paper", "accurate")
-"""Named set-ups of the standing wave (``--preset``)."""
+PRESETS = options.PRESETS
+"""Named set-ups of the standing wave (``--preset``; :data:`hpm_rs.options.PRESETS`)."""
 
 RELAXED_START = "relaxed_start.npz"
 """File in the run folder that keeps the relaxed still-water set of ``--lattice relaxed``."""
@@ -60,21 +60,11 @@ and saves list entries in every pair pass (3–20 % per run; ``docs/method.md``)
 
 
 def preset_parameters(name: str, dx: float, dt: float) -> dict[str, Any]:
-    """Support, lattice and core repulsion of preset ``name`` at spacing ``dx`` and step
-    ``dt``. ``accurate``: support 4 dx, a relaxed start, and a core of radius 0.5 dx whose
-    pressure ``ρ (dx/2)² / (100 dt²)`` puts its pair frequency at ``ω·dt ≈ 0.5``
-    (``ω² = 24 P/(ρ r_c²)``; 250 Pa at dx 0.01 and 1000 Pa at dx 0.02, dt 1e-3)."""
-    if name == "paper":
-        return {"support": 2.5, "lattice": "square", "core_radius": 0.0, "core_pressure": 0.0}
-    if name == "accurate":
-        pressure = DENSITY * (0.5 * dx) ** 2 / (100.0 * dt * dt)
-        return {
-            "support": 4.0,
-            "lattice": "relaxed",
-            "core_radius": 0.5,
-            "core_pressure": pressure,
-        }
-    raise ValueError(f"preset must be one of {', '.join(PRESETS)}, got {name!r}")
+    """Support, core repulsion (:func:`hpm_rs.options.preset_options`) and lattice of preset
+    ``name`` at spacing ``dx`` and step ``dt``: ``accurate`` starts from the relaxed still
+    water, ``paper`` from the square lattice."""
+    fluid = options.preset_options(name, dx, dt, DENSITY)
+    return {**fluid, "lattice": "relaxed" if name == "accurate" else "square"}
 
 
 def standing_wave_simulation(
@@ -258,7 +248,7 @@ class StandingWave(FluidSceneSpec):
     default_t_end = 5.0
     default_output_every = 0.005
     fluid_defaults = DEFAULTS
-    fluid_left = ("support", "core_radius", "core_pressure")
+    preset_help = " from a relaxed start (a square lattice for paper)"
 
     def add_arguments(self, parser: argparse.ArgumentParser) -> None:
         parser.add_argument("--dim", type=int, choices=(2, 3), default=2, help="dimension (2)")
@@ -298,22 +288,12 @@ class StandingWave(FluidSceneSpec):
             "run instead of relaxing; its parameters must be these up to the solver's "
             "costs (precision, refactorisation, skin, ordering)",
         )
-        parser.add_argument(
-            "--preset",
-            choices=tuple(PRESETS),
-            default="paper",
-            help="paper: the paper's set-up (square lattice, support 2.5); accurate: support "
-            "4, relaxed start, core repulsion of radius 0.5 dx and pressure ρ(dx/2)²/(100 dt²), "
-            "which comes closest to the accuracy targets at dx 0.01 (README). Flags given "
-            "explicitly override the preset; --support, --core-radius, --core-pressure and "
-            "--lattice default to it (paper)",
-        )
         self.add_fluid_arguments(parser)
 
     def parameters(self, args: argparse.Namespace) -> dict[str, Any]:
         dt = getattr(args, "dt", None)
         preset = preset_parameters(args.preset, args.dx, self.default_dt if dt is None else dt)
-        fluid = options.from_namespace(FluidOptions, args, **self.fluid_defaults, **preset)
+        fluid = self.fluid_from_args(args, args.dx, dt, DENSITY)
         return {
             "dim": args.dim,
             "dx": args.dx,
