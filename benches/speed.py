@@ -4,8 +4,8 @@
                             [--call 10] [--tolerance T] [--skin S] [--cholmod]
                             [--csv benches/speed.csv]
 
-Builds the scene as ``hpm-rs run standing-wave`` does (its defaults, or ``--preset``),
-steps it ``--steps`` steps from the start in calls of ``--call`` (the list rebuilds, the
+Builds the scene as ``hpm-rs run standing-wave --lattice square`` does (its defaults, or
+``--preset``; the relaxed start of the accurate preset is a set-up cost, left out), steps it ``--steps`` steps from the start in calls of ``--call`` (the list rebuilds, the
 symbolic analyses and the first factor are all inside the window), and prints the wall
 time per step beside the core's own phase timers, the Newton iterations and the linear
 solves per step. With ``--cholmod`` (needs ``scikit-sparse``, see ``docs/results.md``) it
@@ -26,8 +26,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from hpm_rs.scenes import standing_wave_simulation
-from hpm_rs.scenes.standing_wave import preset_parameters
+from hpm_rs import scenes
+from hpm_rs.run.runner import scene_parameters
 
 HERE = Path(__file__).resolve().parent
 PHASES = (
@@ -102,13 +102,16 @@ def main() -> None:
     ap.add_argument("--csv", default=str(HERE / "speed.csv"))
     args = ap.parse_args()
 
-    dt = 1e-3 * args.dx / 0.01
-    extra = preset_parameters(args.preset, args.dx, dt) if args.preset else {}
-    extra.pop("lattice", None)  # the relaxed start is a set-up cost, not a step cost
-    for name in ("tolerance", "skin"):
+    # The scene's parameters as `hpm-rs run standing-wave` resolves them (its preset, its
+    # Newton tolerance), from the square lattice: a relaxed start is a set-up cost.
+    over: dict[str, Any] = {"dx": args.dx, "dt": 1e-3 * args.dx / 0.01, "threads": args.threads}
+    over["lattice"] = "square"
+    for name in ("preset", "tolerance", "skin"):
         if getattr(args, name) is not None:
-            extra[name] = getattr(args, name)
-    sim = standing_wave_simulation(spacing=args.dx, dt=dt, threads=args.threads, **extra)
+            over[name] = getattr(args, name)
+    spec = scenes.SCENES["standing-wave"]
+    params = scene_parameters(spec, over)
+    sim = spec.build(params)
     before = dict(sim.timers())
     t0 = time.perf_counter()
     done = 0
@@ -128,7 +131,7 @@ def main() -> None:
         "cores": os.cpu_count(),
         "threads": args.threads,
         "dx": args.dx,
-        "preset": args.preset or "defaults",
+        "preset": params["preset"],
         "tolerance": float(info["tolerance"]),
         "skin": float(info["skin"]),
         "particles": int(info["n_fluid"]),
