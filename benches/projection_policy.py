@@ -9,13 +9,12 @@ Prints one row per configuration and round; run on an otherwise idle machine.
 from __future__ import annotations
 
 import argparse
-import platform
 import subprocess
 import time
-from pathlib import Path
 
 import numpy as np
 from hpm_rs import scenes
+from machine import cpu_model
 
 CONFIGS = [
     ("every-step", 0),
@@ -24,16 +23,6 @@ CONFIGS = [
     ("deferred", 6),
     ("every-step", 6),
 ]
-
-
-def cpu() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown CPU"
 
 
 def main() -> None:
@@ -46,7 +35,9 @@ def main() -> None:
     commit = subprocess.run(
         ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=False
     ).stdout.strip()
-    print(f"# {cpu()}, {args.threads} threads, commit {commit}, dx {args.dx}, {args.steps} steps")
+    print(
+        f"# {cpu_model()}, {args.threads} threads, commit {commit}, dx {args.dx}, {args.steps} steps"
+    )
     print("round projection refactor ms/step factor solves density newton factorisations")
     for r in range(args.rounds):
         for projection, refactor in CONFIGS:

@@ -20,7 +20,6 @@ import argparse
 import csv
 import datetime
 import os
-import subprocess
 import time
 from pathlib import Path
 from typing import Any
@@ -28,6 +27,7 @@ from typing import Any
 import numpy as np
 from hpm_rs import scenes
 from hpm_rs.run.runner import scene_parameters
+from machine import commit, cpu_model
 
 HERE = Path(__file__).resolve().parent
 PHASES = (
@@ -41,33 +41,6 @@ PHASES = (
     "kicks",
     "diagnostics",
 )
-
-
-def cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return "unknown"
-
-
-def commit() -> str:
-    try:
-        head = subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"],
-            cwd=HERE,
-            capture_output=True,
-            text=True,
-            check=True,
-        ).stdout.strip()
-        dirty = subprocess.run(
-            ["git", "diff", "--quiet", "HEAD", "--", "rust", "python"], cwd=HERE.parent, check=False
-        ).returncode
-        return head + ("-dirty" if dirty else "")
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
 
 
 def cholmod_ms(sim: Any) -> float | None:

@@ -28,7 +28,6 @@ from __future__ import annotations
 import argparse
 import csv
 import datetime
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -37,6 +36,7 @@ from typing import Any, NamedTuple
 import hpm_rs
 from hpm_rs.analysis import theory
 from hpm_rs.scenes.standing_wave import PRESETS, RMS_WINDOWS
+from machine import commit
 
 HERE = Path(__file__).resolve().parent
 WINDOW = f"0-{RMS_WINDOWS[0]:g}s"
@@ -58,23 +58,6 @@ SMALL = Case(0.01, 1.0, 2.0)
 def cases(small: bool) -> list[Case]:
     family = [Case(c.amplitude, c.depth, c.wavelength) for c in theory.REFERENCES]
     return family + ([SMALL] if small else [])
-
-
-def commit() -> str:
-    try:
-        head = subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"],
-            cwd=HERE,
-            capture_output=True,
-            text=True,
-            check=True,
-        ).stdout.strip()
-        dirty = subprocess.run(
-            ["git", "diff", "--quiet", "HEAD", "--", ":/rust", ":/python"], cwd=HERE, check=False
-        ).returncode
-        return head + ("-dirty" if dirty else "")
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
 
 
 def run_case(
