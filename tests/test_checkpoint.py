@@ -162,6 +162,22 @@ def test_a_relaxed_set_is_taken_from_another_run_with_other_solver_costs_only(
         standing_wave_simulation(spacing=0.1, relaxed_from=theirs)
     with pytest.raises(ValueError, match="cannot read"):
         standing_wave_simulation(**kw, relaxed_from=tmp_path / "missing.npz")
+    # A file of the right key but unsound arrays (a NaN position, integer masses) is
+    # refused, not run from.
+    with np.load(theirs) as f:
+        arrays = {k: f[k] for k in f.files}
+    for bad in (
+        {
+            "positions": np.where(
+                arrays["positions"] == arrays["positions"][0, 0], np.nan, arrays["positions"]
+            )
+        },
+        {"masses": arrays["masses"].astype(np.int64)},
+    ):
+        forged = tmp_path / "forged.npz"
+        np.savez(forged, **{**arrays, **bad})
+        with pytest.raises(ValueError, match="no sound set"):
+            standing_wave_simulation(**kw, relaxed_from=forged)
     # On the command line: a one-line message and exit status 2.
     base = ["run", "standing-wave", "--dx", "0.1", "--dt", "4e-3", "--t-end", "0.008"]
     # The builders' set-up (the paper's support, no core, the core's Newton tolerance).

@@ -8,6 +8,7 @@ import logging
 import math
 import os
 import sys
+import tempfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import IO, Any
@@ -52,12 +53,26 @@ def jsonable(value: Any) -> Any:
     return str(value)
 
 
+def _file_mode() -> int:
+    """The mode ``open`` gives a new file under the process's umask."""
+    mask = os.umask(0)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
+_FILE_MODE = _file_mode()
+
+
 def atomic_write(path: Path, write: Callable[[IO[bytes]], None]) -> None:
     """Writes ``path`` through a temporary file in the same folder, fsynced and renamed
     over it: a reader sees the old file or the new one, never half of one."""
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    # A fresh name, created exclusively (O_EXCL): two writers of one path never share a
+    # temporary file, and a link planted under a guessable name is never written through.
+    fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    tmp = Path(name)
     try:
-        with tmp.open("wb") as fh:
+        os.chmod(fd, _FILE_MODE)  # mkstemp's 0600 would make every output private
+        with os.fdopen(fd, "wb") as fh:
             write(fh)
             fh.flush()
             os.fsync(fh.fileno())

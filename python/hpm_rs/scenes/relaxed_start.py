@@ -241,8 +241,7 @@ def read_from(path: str | os.PathLike[str], key: str) -> tuple[np.ndarray, np.nd
                 "the arrays key, positions and masses)"
             )
         theirs = json.loads(str(f["key"]))
-        positions = np.array(f["positions"], dtype=np.float64)
-        masses = np.array(f["masses"], dtype=np.float64)
+        positions, masses = f["positions"], f["masses"]
     except (NpzError, json.JSONDecodeError) as err:
         raise ValueError(f"relaxed_from: cannot read {path}: {err}") from err
     ours = json.loads(key)
@@ -256,9 +255,12 @@ def read_from(path: str | os.PathLike[str], key: str) -> tuple[np.ndarray, np.nd
     if differ:
         shown = ", ".join(f"{n} ({theirs.get(n)!r} there, {ours.get(n)!r} here)" for n in differ)
         raise ValueError(f"relaxed_from: {path} was relaxed with other parameters: {shown}")
-    if positions.ndim != 2 or masses.shape != (positions.shape[0],):
-        raise ValueError(f"relaxed_from: {path} has arrays of mismatched shapes")
-    return positions, masses
+    if not _sound(positions, masses, ours.get("dim")):
+        raise ValueError(
+            f"relaxed_from: {path} holds no sound set (float64 arrays, one finite "
+            "position per positive mass, of the run's dimension)"
+        )
+    return np.array(positions, dtype=np.float64), np.array(masses, dtype=np.float64)
 
 
 def _arrays(key: str, positions: np.ndarray, masses: np.ndarray) -> dict[str, np.ndarray]:

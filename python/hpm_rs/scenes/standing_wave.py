@@ -35,6 +35,7 @@ __all__ = [
     "PRESETS",
     "StandingWave",
     "preset_parameters",
+    "relaxed_key",
     "standing_wave_simulation",
 ]
 
@@ -65,6 +66,46 @@ def preset_parameters(name: str, dx: float, dt: float) -> dict[str, Any]:
     water, ``paper`` from the square lattice."""
     fluid = options.preset_options(name, dx, dt, DENSITY)
     return {**fluid, "lattice": "relaxed" if name == "accurate" else "square"}
+
+
+def relaxed_key(
+    opts: FluidOptions,
+    dim: int,
+    spacing: float,
+    dt: float,
+    depth: float,
+    wavelength: float,
+    walls: str,
+    density: float,
+    slab_layers: int,
+    relax_time: float,
+) -> str:
+    """The key of the relaxed still-water set of these parameters (the JSON object the
+    user cache and the package data file it under, :mod:`.relaxed_start`): every fluid
+    option but the free surface and the integrator (the still water is relaxed with the
+    reference surface and RATTLE whatever the run uses), the geometry, the step, the
+    relaxation time and the package version. Not the amplitude: the set is stretched to
+    the wave afterwards."""
+    still_opts = dataclasses.replace(opts, free_surface="reference", integrator="rattle")
+    physics = {
+        k: v for k, v in to_params(still_opts).items() if k not in ("free_surface", "integrator")
+    }
+    return json.dumps(
+        {
+            **physics,
+            "version": _core.__version__,
+            "dim": dim,
+            "spacing": spacing,
+            "dt": dt,
+            "depth": depth,
+            "wavelength": wavelength,
+            "walls": walls,
+            "density": density,
+            "slab_layers": slab_layers,
+            "relax_time": relax_time,
+        },
+        sort_keys=True,
+    )
 
 
 def standing_wave_simulation(
@@ -157,29 +198,11 @@ def standing_wave_simulation(
     if lattice == "relaxed":
         if not (math.isfinite(relax_time) and relax_time >= 0.0):
             raise ValueError(f"relax_time must be a non-negative time, got {relax_time}")
-        # The still water is relaxed with the reference surface and RATTLE whatever the
-        # run uses, so neither enters the key.
+        # The still water is relaxed with the reference surface and RATTLE whatever the run
+        # uses (neither enters the key).
         still_opts = dataclasses.replace(opts, free_surface="reference", integrator="rattle")
-        physics = {
-            k: v
-            for k, v in to_params(still_opts).items()
-            if k not in ("free_surface", "integrator")
-        }
-        key = json.dumps(
-            {
-                **physics,
-                "version": _core.__version__,
-                "dim": dim,
-                "spacing": spacing,
-                "dt": dt,
-                "depth": depth,
-                "wavelength": wavelength,
-                "walls": walls,
-                "density": density,
-                "slab_layers": slab_layers,
-                "relax_time": relax_time,
-            },
-            sort_keys=True,
+        key = relaxed_key(
+            opts, dim, spacing, dt, depth, wavelength, walls, density, slab_layers, relax_time
         )
         cached = kept.look_up(key, dim, relaxed_start, relaxed_from)
         if cached is not None:
@@ -340,6 +363,23 @@ class StandingWave(FluidSceneSpec):
             relaxed_from=p.get("relaxed_from"),
             threads=p.get("threads", 0),
             options=self.fluid(p),
+        )
+
+    def relaxed_key(self, params: dict[str, Any]) -> str:
+        """The key of the relaxed still-water set that :meth:`build` looks up for these
+        parameters (:func:`relaxed_key`), whether or not they ask for a relaxed start."""
+        p = params
+        return relaxed_key(
+            self.fluid(p),
+            p["dim"],
+            p["dx"],
+            p["dt"],
+            p["depth"],
+            p["wavelength"],
+            p["walls"],
+            DENSITY,
+            p["slab_layers"],
+            p["relax_time"],
         )
 
     def stored(self, params: dict[str, Any], out: Path) -> dict[str, Any]:
