@@ -199,3 +199,26 @@ def test_load_rejects_what_is_not_a_run(tmp_path: Path) -> None:
     (tmp_path / "text.h5").write_text("not hdf5")
     with pytest.raises(ValueError, match="cannot read"):
         hpm_rs.load(tmp_path / "text.h5")
+
+
+def test_the_accurate_preset_gets_through_steps_whose_active_set_cycled() -> None:
+    # dx 0.01, support 4 dx: from step 30 on the active-set sweeps of a step cycled
+    # (constraints released, then violated and taken back) until the 100-sweep limit, and
+    # the run failed. The core keeps releases to the first 25 sweeps: measured, step 30
+    # now settles in 30 sweeps and step 32 in 29 (the others in 6-21), and the run reaches
+    # t = 0.3 s (docs/results.md).
+    from hpm_rs import scenes
+    from hpm_rs.run.runner import scene_parameters
+
+    spec = scenes.SCENES["dam-break"]
+    sim = spec.build(scene_parameters(spec, {"preset": "accurate", "threads": 1}))
+    assert sim.info()["support"] == 4.0 and sim.info()["free_surface"] == "unilateral"
+    fluid = sim.kinds == 0
+    sweeps = []
+    for _ in range(40):
+        sim.step(1)
+        sweeps.append(sim.last_diagnostics()["active_set_sweeps"])
+        # Unilateral: no particle denser than its rest density beyond the tolerance.
+        excess = sim.density[fluid] / sim.rest_density[fluid] - 1.0
+        assert excess.max() < 1e-7  # measured up to 9.9e-9
+    assert max(sweeps) > 25, "no step needed the frozen releases: the test lost its case"

@@ -22,6 +22,18 @@ pub enum HpmError {
         iterations: usize,
         tolerance: f64,
     },
+    /// The active set of the unilateral constraints did not settle.
+    #[error(
+        "the active set of the unilateral constraints did not settle in the step after step \
+         {step}: {sweeps} sweeps, {iterations} Newton iterations; the simulation was left at \
+         step {step}"
+    )]
+    ActiveSetNotSettled {
+        /// The last good step, at which the simulation was left (the failed one is `step + 1`).
+        step: u64,
+        sweeps: u32,
+        iterations: usize,
+    },
     /// The sparse factorisation or an iterative solve failed.
     #[error("linear solver failed at step {step}: {reason}")]
     LinearSolver { step: u64, reason: String },

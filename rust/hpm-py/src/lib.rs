@@ -52,7 +52,9 @@ fn to_py(e: HpmError) -> PyErr {
     let msg = e.to_string();
     match e {
         HpmError::InvalidInput(_) => PyValueError::new_err(msg),
-        HpmError::NewtonNotConverged { .. } => ConvergenceError::new_err(msg),
+        HpmError::NewtonNotConverged { .. } | HpmError::ActiveSetNotSettled { .. } => {
+            ConvergenceError::new_err(msg)
+        }
         HpmError::LinearSolver { .. } => SolverError::new_err(msg),
         HpmError::NonFinite { .. } => NonFiniteError::new_err(msg),
         HpmError::Geometry(_) => SimulationError::new_err(msg),

@@ -20,6 +20,13 @@ pub(crate) struct NewtonCounts {
     pub sweeps: u32,
 }
 
+/// Active-set sweeps of a step after which no constraint is released any more (a step of
+/// the dam break takes 6–21 at supports 2.5–4 dx; one that cycled took 100).
+const RELEASE_SWEEPS: u32 = 25;
+
+/// Active-set sweeps after which the step fails.
+const MAX_SWEEPS: u32 = 100;
+
 fn mask(active: &[bool], all_active: bool, b: &mut [f64]) {
     if !all_active {
         for (x, &a) in b.iter_mut().zip(active) {
@@ -150,11 +157,15 @@ pub(crate) fn solve<S: ConstrainedSystem<D>, const D: usize>(
                 sweeps,
             });
         }
-        // Active-set update: release pulling constraints, add violated ones.
+        // Active-set update: release pulling constraints, add violated ones. From sweep
+        // RELEASE_SWEEPS on nothing is released, so the set only grows and the sweeps end
+        // (a release and a re-activation can otherwise cycle; a constraint kept then holds
+        // a small tension for this step).
+        let release = sweeps < RELEASE_SWEEPS;
         let mut changed = false;
         for i in 0..nc {
             let r = w.r[i];
-            if state.active[i] && lambda[i] < 0.0 {
+            if release && state.active[i] && lambda[i] < 0.0 {
                 state.active[i] = false;
                 lambda[i] = 0.0;
                 changed = true;
@@ -171,12 +182,11 @@ pub(crate) fn solve<S: ConstrainedSystem<D>, const D: usize>(
                 sweeps,
             });
         }
-        if sweeps >= 100 {
-            return Err(HpmError::NewtonNotConverged {
+        if sweeps >= MAX_SWEEPS {
+            return Err(HpmError::ActiveSetNotSettled {
                 step,
-                residual: f64::NAN,
+                sweeps,
                 iterations: total_it as usize,
-                tolerance: tol,
             });
         }
         // The Newton matrix must carry the new active set.
