@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import re
 import socket
 import time
 from pathlib import Path
@@ -96,3 +97,65 @@ def test_unwritable_sweep_folder(tmp_path: Path, capsys: pytest.CaptureFixture[s
     code = cli.main(["sweep", "standing-wave", *GRID, "--out", str(blocker / "s"), "--quiet"])
     assert code == 2
     assert "cannot write to the output folder" in capsys.readouterr().err
+
+
+CUSTOM = """[scene]
+dim = 2
+spacing = 0.05
+[solver]
+preset = "accurate"
+[run]
+dt = 2e-3
+[[fluid_block]]
+lo = [0.0, 0.0]
+hi = [0.2, 0.2]
+[[wall_box]]
+lo = [0.0, 0.0]
+hi = [0.4, 0.4]
+layers = 4
+"""
+
+BUILTIN = """[scene]
+builtin = "standing-wave"
+[parameters]
+dx = 0.1
+preset = "accurate"
+[run]
+dt = 4e-3
+"""
+
+
+@pytest.mark.parametrize(
+    ("text", "spacing_key"), [(CUSTOM, "spacing"), (BUILTIN, "dx")], ids=["custom", "builtin"]
+)
+def test_a_scene_files_preset_follows_the_swept_spacing_and_step(
+    tmp_path: Path, text: str, spacing_key: str
+) -> None:
+    # The accurate preset's core pressure is ρ(dx/2)²/(100 dt²): a configuration of a
+    # sweep of a scene file that changes dx or dt gets the pressure of its own dx and dt,
+    # as the file run with those values would, not the file's (before, it kept the file's).
+    from hpm_rs import options, scenes
+
+    path = tmp_path / "scene.toml"
+    path.write_text(text)
+    spec, base = sweep.resolve(str(path))
+    dx0, dt0 = base[spacing_key], base["dt"]
+    assert base["core_pressure"] == pytest.approx(1000.0 * (dx0 / 2) ** 2 / (100 * dt0**2))
+    for over in ({spacing_key: dx0 / 2}, {"dt": dt0 / 2}, {spacing_key: dx0 / 2, "dt": dt0 / 2}):
+        params = sweep.configuration_parameters(str(path), spec, base, dict(over))
+        dx, dt = params[spacing_key], params["dt"]
+        assert (dx, dt) == (over.get(spacing_key, dx0), over.get("dt", dt0))
+        want = options.preset_options("accurate", dx, dt, 1000.0)
+        assert {k: params[k] for k in options.PRESET_FIELDS} == pytest.approx(want)
+        # The same as the file written with those values and read again.
+        edited = re.sub(rf"(?m)^{spacing_key} = .*$", f"{spacing_key} = {dx!r}", text)
+        edited = re.sub(r"(?m)^dt = .*$", f"dt = {dt!r}", edited)
+        assert edited.count(repr(dx)) >= 1 and edited.count(repr(dt)) >= 1
+        (tmp_path / "edited.toml").write_text(edited)
+        again = scenes.load_scene(tmp_path / "edited.toml").params
+        assert {k: params[k] for k in options.PRESET_FIELDS} == {
+            k: again[k] for k in options.PRESET_FIELDS
+        }
+    # The paper's preset swept in: its support, no core.
+    params = sweep.configuration_parameters(str(path), spec, base, {"preset": "paper"})
+    assert (params["support"], params["core_pressure"]) == (2.5, 0.0)

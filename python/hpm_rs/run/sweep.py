@@ -93,6 +93,23 @@ def resolve(scene: str) -> tuple[scenes.SceneSpec, dict[str, Any]]:
     return loaded.spec, loaded.params
 
 
+def configuration_parameters(
+    scene: str, spec: scenes.SceneSpec, base: dict[str, Any], overrides: dict[str, Any]
+) -> dict[str, Any]:
+    """The full parameters of one configuration of a sweep of ``scene`` (``spec`` and its
+    ``base`` parameters from :func:`resolve`): a built-in scene's through its flags, as
+    ``hpm-rs run`` resolves them; a scene file's read again with the overrides in its
+    tables (:func:`hpm_rs.scenes.load_scene`). Either way what a preset derives from the
+    spacing and the step (the support, the core's pressure) follows the swept values."""
+    if scenes.SCENES.get(scene) is spec:
+        return scene_parameters(spec, overrides)
+    try:
+        loaded = scenes.load_scene(Path(scene), overrides)
+    except scenes.SceneFileError as exc:
+        raise SweepError(str(exc)) from None
+    return {**base, **loaded.params, **overrides}
+
+
 def _convert(key: str, text: str, current: Any) -> Any:
     try:
         if isinstance(current, bool):
@@ -245,12 +262,7 @@ def sweep(
     for k, overrides in enumerate(configs):
         name = _config_name(k, overrides)
         fixed = {"threads": threads, "frames_every": 0.0}
-        if scenes.SCENES.get(scene) is spec:
-            # Through the scene's flags, as hpm-rs run resolves them: what a preset derives
-            # from the spacing and the step (the core's pressure) follows the swept values.
-            params = scene_parameters(spec, {**overrides, **fixed})
-        else:
-            params = {**base, **overrides, **fixed}
+        params = configuration_parameters(scene, spec, base, {**overrides, **fixed})
         params["out"] = str(root / "runs" / name)
         jobs.append((name, overrides, params))
 

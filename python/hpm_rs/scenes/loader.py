@@ -14,6 +14,7 @@ Two forms share the ``[run]`` and ``[output]`` tables::
 from __future__ import annotations
 
 import argparse
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -31,6 +32,7 @@ from ..io.scenefile import (
     table_of,
     toml_value,
 )
+from ..options import FluidOptions
 from ..util import describe
 from .base import SceneSpec
 from .file import CUSTOM_TABLES, as_tables, custom_parameters
@@ -39,12 +41,16 @@ from .registry import FILE_SCENE, SCENES
 __all__ = ["LoadedScene", "SceneFileError", "check_stored", "load_scene", "scene_toml"]
 
 
-def _builtin_params(doc: Doc, spec: SceneSpec, table: dict[str, Any]) -> dict[str, Any]:
+def _builtin_params(
+    doc: Doc, spec: SceneSpec, table: dict[str, Any], dt: float | None = None
+) -> dict[str, Any]:
     """The scene's parameters: its flags' defaults overridden by ``[parameters]``, each
-    value checked against the flag's type and choices."""
+    value checked against the flag's type and choices; ``dt`` is the run's step (the
+    ``[run]`` table's), from which a preset derives the core's pressure as ``--dt`` does."""
     parser = spec.parser(run=False)
     actions = {a.dest: a for a in parser._actions if a.option_strings and a.dest != "help"}
     ns = parser.parse_args([])
+    ns.dt = dt
     known_keys(doc, ("parameters",), table, list(actions))
     for name, value in table.items():
         key = ("parameters", name)
@@ -80,13 +86,55 @@ class LoadedScene:
     out: str | None
 
 
-def load_scene(path: str | Path) -> LoadedScene:
+def _run_dt(data: dict[str, Any]) -> float | None:
+    """The ``[run]`` table's step when it gives a positive number (checked later)."""
+    run = data.get("run")
+    dt = run.get("dt") if isinstance(run, dict) else None
+    return float(dt) if isinstance(dt, (int, float)) and dt > 0 else None
+
+
+def _overridden(data: dict[str, Any], overrides: Mapping[str, Any], spec: SceneSpec | None) -> None:
+    """Puts the parameters in ``overrides`` that others are derived from into the file's
+    tables, so that they are derived from the new values (a preset's support and core
+    pressure from the spacing and the step): for a built-in scene (``spec``) each of its
+    flags into ``[parameters]``; for a custom scene the spacing into ``[scene]`` and the
+    preset and fluid options into ``[solver]``; the step into ``[run]`` for both."""
+
+    def table(name: str) -> dict[str, Any]:
+        t = data.get(name)
+        if not isinstance(t, dict):
+            t = data[name] = {}
+        return t
+
+    if "dt" in overrides:
+        table("run")["dt"] = overrides["dt"]
+    if spec is not None:
+        parser = spec.parser(run=False)
+        own = {a.dest for a in parser._actions if a.option_strings and a.dest != "help"}
+        table("parameters").update({k: v for k, v in overrides.items() if k in own})
+        return
+    if "spacing" in overrides:
+        table("scene")["spacing"] = overrides["spacing"]
+    solver_keys = {"preset", *FluidOptions.__dataclass_fields__}
+    solver = {k: v for k, v in overrides.items() if k in solver_keys}
+    if solver:
+        table("solver").update(solver)
+
+
+def load_scene(path: str | Path, overrides: Mapping[str, Any] | None = None) -> LoadedScene:
     """Reads and checks a scene file. Raises :class:`SceneFileError` (one line naming the
-    file, the line and the key) on malformed TOML, unknown keys, wrong types and values."""
+    file, the line and the key) on malformed TOML, unknown keys, wrong types and values.
+
+    ``overrides`` (a sweep's configuration) replace the file's values of the parameters
+    that others derive from before those are derived (:func:`_overridden`); the caller
+    puts all of them over the result as well."""
     p = Path(path)
     doc, data = parse(p)
     scene = table_of(doc, ("scene",), data.get("scene", {}))
     builtin = scene.get("builtin")
+    if overrides:
+        base = SCENES.get(builtin) if isinstance(builtin, str) else None
+        _overridden(data, overrides, base)
     if builtin is not None:
         name = string(doc, ("scene", "builtin"), builtin)
         spec = SCENES.get(name)
@@ -96,7 +144,7 @@ def load_scene(path: str | Path) -> LoadedScene:
         known_keys(doc, (), data, ["scene", "parameters", "run", "output"])
         known_keys(doc, ("scene",), scene, ["builtin", "name"])
         params = _builtin_params(
-            doc, spec, table_of(doc, ("parameters",), data.get("parameters", {}))
+            doc, spec, table_of(doc, ("parameters",), data.get("parameters", {})), _run_dt(data)
         )
     else:
         spec = FILE_SCENE
@@ -182,7 +230,10 @@ def check_stored(spec: SceneSpec, params: dict[str, Any], where: Path, folder: P
         parser = spec.parser(run=False)
         own = {a.dest for a in parser._actions if a.option_strings and a.dest != "help"}
         checked = _builtin_params(
-            doc, spec, {k: v for k, v in params.items() if k in own and v is not None}
+            doc,
+            spec,
+            {k: v for k, v in params.items() if k in own and v is not None},
+            params.get("dt") if isinstance(params.get("dt"), (int, float)) else None,
         )
         missing = sorted(k for k in (*checked, "dt", "t_end", "output_every_s") if k not in params)
         if missing:
