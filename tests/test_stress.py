@@ -102,9 +102,13 @@ def test_stress_runs_on_a_scene_file(tmp_path: Path, capsys: pytest.CaptureFixtu
     assert cli.main(args) == 0
     res = json.loads((out / "stress.json").read_text())
     assert res["parameters"]["dx"] == 0.1 and res["parameters"]["dt"] == 4e-3
+    # The accurate preset's core pressure from the file's own step, ρ(dx/2)²/(100 dt²), as
+    # `hpm-rs stress standing-wave --dx 0.1 --dt 4e-3` gives (before, the file's took the
+    # default step's, 25 kPa).
+    assert res["parameters"]["core_pressure"] == pytest.approx(1562.5)
     # The scene's defaults: undone to the Newton tolerance 1e-8 grown by the particles' chaos
-    # (measured 5.8e-8 spacings).
-    assert res["reversibility_error"] < 2e-7
+    # (measured 7.0e-7 spacings, the same bit for bit as that command line).
+    assert res["reversibility_error"] < 2e-6
     bad = tmp_path / "bad.toml"
     bad.write_text("[scene]\nname = 'standing-wave'\nbogus = 1\n")
     assert cli.main(["stress", str(bad), "--out", str(out)]) == 2
