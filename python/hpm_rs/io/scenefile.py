@@ -44,6 +44,7 @@ __all__ = [
     "number",
     "parse",
     "positive",
+    "run_step",
     "string",
     "table_of",
     "tables_of",
@@ -271,6 +272,14 @@ def _formats(doc: Doc, key: tuple[Any, ...], value: Any) -> list[str]:
         return parse_formats(items)
     except ValueError as exc:
         raise doc.fail(key, str(exc)) from None
+
+
+def run_step(data: dict[str, Any]) -> float | None:
+    """The ``[run]`` table's step when it gives a positive number (checked later, by
+    :func:`common_tables`), else None: what a preset derives its core pressure from."""
+    run = data.get("run")
+    dt = run.get("dt") if isinstance(run, dict) else None
+    return float(dt) if isinstance(dt, (int, float)) and dt > 0 else None
 
 
 def common_tables(doc: Doc, data: dict[str, Any], defaults: Mapping[str, Any]) -> dict[str, Any]:

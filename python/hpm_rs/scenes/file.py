@@ -41,6 +41,7 @@ from ..io.scenefile import (
     known_keys,
     number,
     positive,
+    run_step,
     string,
     table_of,
     tables_of,
@@ -149,8 +150,8 @@ def custom_parameters(doc: Doc, data: dict[str, Any], base_dir: Path) -> dict[st
     solver_t = table_of(doc, ("solver",), data.get("solver", {}))
     # The preset's core pressure follows the time step: the [run] table's when it gives a
     # number (the run's checks come later), else the scenes' default.
-    run_dt = data.get("run", {}).get("dt") if isinstance(data.get("run"), dict) else None
-    dt = float(run_dt) if isinstance(run_dt, (int, float)) and run_dt > 0 else DEFAULT_DT
+    run_dt = run_step(data)
+    dt = DEFAULT_DT if run_dt is None else run_dt
     fluid = bool(data.get("fluid_block")) or bool(data.get("particles"))
     solver = _solver(doc, solver_t, dx, dt, density, fluid)
     layers_default = math.ceil(float(solver["support"]))

@@ -28,6 +28,7 @@ from ..io.scenefile import (
     known_keys,
     number,
     parse,
+    run_step,
     string,
     table_of,
     toml_value,
@@ -47,9 +48,8 @@ def _builtin_params(
     """The scene's parameters: its flags' defaults overridden by ``[parameters]``, each
     value checked against the flag's type and choices; ``dt`` is the run's step (the
     ``[run]`` table's), from which a preset derives the core's pressure as ``--dt`` does."""
-    parser = spec.parser(run=False)
-    actions = {a.dest: a for a in parser._actions if a.option_strings and a.dest != "help"}
-    ns = parser.parse_args([])
+    actions = _flags(spec)
+    ns = spec.parser(run=False).parse_args([])
     ns.dt = dt
     known_keys(doc, ("parameters",), table, list(actions))
     for name, value in table.items():
@@ -86,11 +86,10 @@ class LoadedScene:
     out: str | None
 
 
-def _run_dt(data: dict[str, Any]) -> float | None:
-    """The ``[run]`` table's step when it gives a positive number (checked later)."""
-    run = data.get("run")
-    dt = run.get("dt") if isinstance(run, dict) else None
-    return float(dt) if isinstance(dt, (int, float)) and dt > 0 else None
+def _flags(spec: SceneSpec) -> dict[str, argparse.Action]:
+    """The scene's own flags (``hpm-rs run NAME``, not the run options) by destination."""
+    parser = spec.parser(run=False)
+    return {a.dest: a for a in parser._actions if a.option_strings and a.dest != "help"}
 
 
 def _overridden(data: dict[str, Any], overrides: Mapping[str, Any], spec: SceneSpec | None) -> None:
@@ -109,8 +108,7 @@ def _overridden(data: dict[str, Any], overrides: Mapping[str, Any], spec: SceneS
     if "dt" in overrides:
         table("run")["dt"] = overrides["dt"]
     if spec is not None:
-        parser = spec.parser(run=False)
-        own = {a.dest for a in parser._actions if a.option_strings and a.dest != "help"}
+        own = _flags(spec)
         table("parameters").update({k: v for k, v in overrides.items() if k in own})
         return
     if "spacing" in overrides:
@@ -144,7 +142,7 @@ def load_scene(path: str | Path, overrides: Mapping[str, Any] | None = None) -> 
         known_keys(doc, (), data, ["scene", "parameters", "run", "output"])
         known_keys(doc, ("scene",), scene, ["builtin", "name"])
         params = _builtin_params(
-            doc, spec, table_of(doc, ("parameters",), data.get("parameters", {})), _run_dt(data)
+            doc, spec, table_of(doc, ("parameters",), data.get("parameters", {})), run_step(data)
         )
     else:
         spec = FILE_SCENE
@@ -227,8 +225,7 @@ def check_stored(spec: SceneSpec, params: dict[str, Any], where: Path, folder: P
     if spec is FILE_SCENE:
         custom_parameters(doc, as_tables(params), folder)
     else:
-        parser = spec.parser(run=False)
-        own = {a.dest for a in parser._actions if a.option_strings and a.dest != "help"}
+        own = _flags(spec)
         checked = _builtin_params(
             doc,
             spec,
