@@ -11,9 +11,9 @@ use faer::sparse::linalg::cholesky::{
 };
 use faer::sparse::SymbolicSparseColMatRef;
 use faer::{Par, Side};
-use hpm_core::ordering::{nested_dissection, DEFAULT_LEAF};
-use hpm_core::solver::treesolve::TreeSolve;
-use hpm_core::solver::{Cholesky, SymmetricMatrix};
+use hpm_core::geometry::ordering::{nested_dissection, DEFAULT_LEAF};
+use hpm_core::linalg::treesolve::TreeSolve;
+use hpm_core::linalg::{Cholesky, SymmetricMatrix};
 use hpm_core::Vector;
 use std::io::Read;
 use std::time::Instant;

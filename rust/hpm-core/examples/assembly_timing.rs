@@ -3,9 +3,9 @@
 //! skin 0.15). Prints the best and the median of REPS calls and a hash of the values, which
 //! must not change when only the speed of the assembly does; and the same for
 //! `newton_pattern` on the threads of rayon's global pool (a hash of the pattern).
-use hpm_core::fluid::{assemble_newton_matrix, newton_pattern, FluidModel, Geometry};
-use hpm_core::neighbors::NeighborList;
+use hpm_core::geometry::neighbors::NeighborList;
 use hpm_core::scenes::StandingWave;
+use hpm_core::system::fluid::{assemble_newton_matrix, newton_pattern, FluidModel, Geometry};
 use hpm_core::{Kernel, KernelKind, Kind};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {

@@ -5,8 +5,8 @@
 //! flops and the single-precision factorisation time (best and median of REPS) on the
 //! threads of rayon's global pool.
 use faer::Par;
-use hpm_core::ordering::nested_dissection;
-use hpm_core::solver::{Cholesky, SymmetricMatrix};
+use hpm_core::geometry::ordering::nested_dissection;
+use hpm_core::linalg::{Cholesky, SymmetricMatrix};
 use hpm_core::Vector;
 use std::io::Read;
 

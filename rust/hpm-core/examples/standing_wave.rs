@@ -33,33 +33,33 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     cfg.physics.gravity = Vector::<2>::new(0.0, -9.81);
     cfg.physics.support = support;
     cfg.physics.kernel = kernel;
-    cfg.solver.linear_solver = solver;
+    cfg.solver.factor.linear_solver = solver;
     if let Ok(v) = std::env::var("HPM_REFACTOR_NEWTON") {
-        cfg.solver.refactor_newton = v.parse()?;
+        cfg.solver.factor.refactor_newton = v.parse()?;
     }
     if let Ok(v) = std::env::var("HPM_SINGLE_SOLVES") {
-        cfg.solver.single_precision_solves = v == "1";
+        cfg.solver.factor.single_precision_solves = v == "1";
     }
     if let Ok(v) = std::env::var("HPM_SINGLE_FACTOR") {
-        cfg.solver.single_precision_factor = v == "1";
+        cfg.solver.factor.single_precision_factor = v == "1";
     }
     if let Ok(v) = std::env::var("HPM_SYMBOLIC_REUSE") {
-        cfg.solver.symbolic_reuse = v.parse()?;
+        cfg.solver.factor.symbolic_reuse = v.parse()?;
     }
     if let Ok(v) = std::env::var("HPM_REFACTOR_CG") {
-        cfg.solver.refactor_cg = v.parse()?;
+        cfg.solver.factor.refactor_cg = v.parse()?;
     }
     if let Ok(v) = std::env::var("HPM_INTEGRATOR") {
-        cfg.solver.integrator = hpm_core::Integrator::parse(&v)?;
+        cfg.solver.step.integrator = hpm_core::Integrator::parse(&v)?;
     }
     if let Ok(v) = std::env::var("HPM_ANDERSON") {
-        cfg.solver.anderson = v.parse()?;
+        cfg.solver.step.anderson = v.parse()?;
     }
     if let Ok(v) = std::env::var("HPM_ORDERING") {
-        cfg.solver.ordering = hpm_core::FactorOrdering::parse(&v)?;
+        cfg.solver.factor.ordering = hpm_core::FactorOrdering::parse(&v)?;
     }
     if let Ok(v) = std::env::var("HPM_PROJ_TOL") {
-        cfg.solver.projection_tolerance = v.parse()?;
+        cfg.solver.factor.projection_tolerance = v.parse()?;
     }
     if let Ok(v) = std::env::var("HPM_THREADS") {
         cfg.threads = v.parse()?;

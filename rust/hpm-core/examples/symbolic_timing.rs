@@ -28,7 +28,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     };
     let mut cfg = Config::<2>::new(scene.spacing, 1e-3);
     cfg.physics.gravity = Vector::<2>::new(0.0, -9.81);
-    cfg.solver.single_precision_factor = true;
+    cfg.solver.factor.single_precision_factor = true;
     cfg.threads = threads;
     let walls = vec![(1, -scene.depth, -1, 3)];
     let mut sim = Simulation::with_planar_walls(input, domain, cfg, walls)?;

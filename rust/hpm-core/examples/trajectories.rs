@@ -13,9 +13,10 @@
 //! Each run writes `NAME.bin` (positions then momenta as little-endian f64) and prints
 //! its steps per second; `compare` mode prints the largest differences between two folders:
 //! `cargo run --release --example trajectories -- compare DIR_A DIR_B`.
-use hpm_core::elastic::{BodyInput, ElasticConfig, ElasticSimulation, Material, MaterialKind};
 use hpm_core::scenes::StandingWave;
+use hpm_core::system::elastic::{BodyInput, Material, MaterialKind};
 use hpm_core::{Config, Kind, Simulation, Vector};
+use hpm_core::{ElasticConfig, ElasticSimulation};
 use std::io::Write;
 use std::time::Instant;
 
@@ -51,7 +52,7 @@ fn wave(dir: &str, threads: usize, steps: u64) -> Res<()> {
     };
     let mut cfg = Config::<2>::new(scene.spacing, 1e-3);
     cfg.physics.gravity = Vector::<2>::new(0.0, -9.81);
-    cfg.solver.single_precision_factor = true;
+    cfg.solver.factor.single_precision_factor = true;
     cfg.threads = threads;
     let walls = vec![(1, -scene.depth, -1, 3)];
     let mut sim = Simulation::with_planar_walls(input, domain, cfg, walls)?;
@@ -96,7 +97,7 @@ fn elastic(
     let mut cfg = ElasticConfig::<2>::new(dx, dt);
     cfg.threads = threads;
     if let Ok(name) = std::env::var("INTEGRATOR") {
-        cfg.solver.integrator = hpm_core::Integrator::parse(&name)?;
+        cfg.solver.step.integrator = hpm_core::Integrator::parse(&name)?;
     }
     let mut sim = ElasticSimulation::new(input, material, cfg)?;
     let t0 = Instant::now();

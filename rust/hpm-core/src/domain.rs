@@ -1,7 +1,7 @@
 //! The simulation box: periodic along any subset of axes, open along the others.
 
 use crate::error::{invalid, Result};
-use crate::Vector;
+use crate::math::Vector;
 
 /// Axis-aligned box `[lo, hi)`. Along periodic axes positions are wrapped into it and
 /// distances use the minimum image; along open axes the bounds are not used.

@@ -22,15 +22,18 @@ pub enum HpmError {
         iterations: usize,
         tolerance: f64,
     },
-    /// The active set of the unilateral constraints did not settle.
+    /// The active set of the unilateral constraints did not settle (in the position
+    /// stage's Newton iteration or in the momentum projection: one rule for both).
     #[error(
-        "the active set of the unilateral constraints did not settle in the step after step \
-         {step}: {sweeps} sweeps, {iterations} Newton iterations; the simulation was left at \
-         step {step}"
+        "the active set of the unilateral constraints did not settle in the {stage} of the \
+         step after step {step}: {sweeps} sweeps, {iterations} iterations; the simulation was \
+         left at step {step}"
     )]
     ActiveSetNotSettled {
         /// The last good step, at which the simulation was left (the failed one is `step + 1`).
         step: u64,
+        /// Which solve: "position stage" (Newton) or "momentum projection" (PCG).
+        stage: &'static str,
         sweeps: u32,
         iterations: usize,
     },

@@ -1,6 +1,6 @@
 //! The state of a simulation: what a step changes and a checkpoint keeps.
 
-use crate::Vector;
+use crate::math::Vector;
 
 /// Positions, momenta and multipliers: everything that evolves (the system's evaluated
 /// configurations and the integrator's workspace are derived from it).

@@ -4,13 +4,14 @@
 mod common;
 
 use common::spinning_drop;
-use hpm_core::elastic::{BodyInput, ElasticConfig, ElasticSimulation, Material, MaterialKind};
-use hpm_core::integrate::Engine;
 use hpm_core::system::elastic::ElasticSystem;
+use hpm_core::system::elastic::{BodyInput, Material, MaterialKind};
 use hpm_core::system::fluid::FluidSystem;
 use hpm_core::system::sum::Sum;
 use hpm_core::system::ConstrainedSystem;
+use hpm_core::Engine;
 use hpm_core::{Config, Domain, Integrator, Simulation, Vector};
+use hpm_core::{ElasticConfig, ElasticSimulation};
 
 type Coupled = Engine<Sum<FluidSystem<2>, ElasticSystem<2>, 2>, 2>;
 
@@ -39,15 +40,15 @@ fn square_input(dx: f64) -> BodyInput<2> {
 fn coupled(threads: usize, integrator: Integrator) -> Coupled {
     let mut cfg = Config::<2>::new(0.01, DT);
     cfg.threads = threads;
-    cfg.solver.integrator = integrator;
+    cfg.solver.step.integrator = integrator;
     let fluid = Simulation::new(spinning_drop(5, 0.01), Domain::open(), cfg).unwrap();
     let mut ecfg = ElasticConfig::<2>::new(0.01, DT);
     ecfg.threads = threads;
     let material =
         Material::new(MaterialKind::IncompressibleNeoHookean, 1000.0, 2.0e6, 0.5).unwrap();
     let solid = ElasticSimulation::new(square_input(0.01), material, ecfg).unwrap();
-    let (fs, f_state, options, _, pool) = fluid.into_parts();
-    let (es, e_state, ..) = solid.into_parts();
+    let (fs, f_state, options, _, pool) = fluid.into_engine().into_parts();
+    let (es, e_state, ..) = solid.into_engine().into_parts();
     let q = Sum::join_positions(&fs, &es, &f_state.q, &e_state.q);
     let fixed = f_state.q.len() - fs.n_mobile();
     let p = [f_state.p, e_state.p].concat();
@@ -62,7 +63,8 @@ fn a_sum_of_a_fluid_and_a_solid_keeps_both_constraints_energy_and_momenta() {
     sim.advance(100).unwrap();
     let h = sim.history();
     let ((f0, e0), (f1, e1)) = (&h[0], h.last().unwrap());
-    let total = |f: &hpm_core::StepDiagnostics, e: &hpm_core::elastic::ElasticDiagnostics| {
+    let total = |f: &hpm_core::StepDiagnostics,
+                 e: &hpm_core::system::elastic::ElasticDiagnostics| {
         f.e_total + e.e_total
     };
     let de = (total(f1, e1) - total(f0, e0)).abs() / (f0.e_kinetic + e0.e_kinetic);

@@ -1,8 +1,7 @@
 //! Physics tests of the hyperelastic particle solids (`hpm_core::elastic`).
 
-use hpm_core::elastic::{
-    BodyInput, ElasticConfig, ElasticSimulation, Mat, Material, MaterialKind, Wall,
-};
+use hpm_core::system::elastic::{BodyInput, Mat, Material, MaterialKind, Wall};
+use hpm_core::{ElasticConfig, ElasticSimulation};
 use hpm_core::{HpmError, Integrator, Vector};
 
 const RHO: f64 = 1000.0;
@@ -60,7 +59,7 @@ fn fd_check<const D: usize>(sim: &ElasticSimulation<D>, q: &[Vector<D>], what: &
     let (_, grad) = sim.potential_at(q).unwrap();
     let scale = grad.iter().map(|g| g.amax()).fold(0.0, f64::max);
     assert!(scale > 0.0, "{what}: zero force");
-    let eps = 1e-7 * sim.config().spacing;
+    let eps = 1e-7 * sim.config().physics.spacing;
     let mut worst: f64 = 0.0;
     for k in (0..q.len()).step_by(3) {
         for a in 0..D {
@@ -104,8 +103,8 @@ fn forces_are_the_exact_gradient_of_the_energy_2d() {
     for kind in KINDS {
         let q0 = block::<2>([7, 5], dx, Vector::<2>::zeros());
         let mut cfg = ElasticConfig::<2>::new(dx, 1e-5);
-        cfg.gravity = Vector::<2>::new(0.3, -9.81);
-        cfg.hourglass = 0.5;
+        cfg.physics.gravity = Vector::<2>::new(0.3, -9.81);
+        cfg.physics.hourglass = 0.5;
         let sim = ElasticSimulation::new(
             input(q0.clone(), dx, |_| Vector::<2>::zeros()),
             material(kind),
@@ -122,8 +121,8 @@ fn forces_are_the_exact_gradient_of_the_energy_3d() {
     for kind in KINDS {
         let q0 = block::<3>([4, 4, 3], dx, Vector::<3>::zeros());
         let mut cfg = ElasticConfig::<3>::new(dx, 1e-5);
-        cfg.gravity = Vector::<3>::new(0.0, 0.0, -9.81);
-        cfg.hourglass = 0.5;
+        cfg.physics.gravity = Vector::<3>::new(0.0, 0.0, -9.81);
+        cfg.physics.hourglass = 0.5;
         let sim = ElasticSimulation::new(
             input(q0.clone(), dx, |_| Vector::<3>::zeros()),
             material(kind),
@@ -146,7 +145,7 @@ fn contact_and_wall_forces_are_exact_gradients() {
         *b = 1;
     }
     let mut cfg = ElasticConfig::<2>::new(dx, 1e-5);
-    cfg.walls = vec![Wall {
+    cfg.physics.walls = vec![Wall {
         normal: Vector::<2>::new(0.0, 2.0),
         offset: 0.0,
     }];
@@ -233,10 +232,10 @@ fn rotation_is_force_free<const D: usize>(n: [usize; D]) {
     } else {
         rot(0, 1, 0.7) * rot(1, 2, -1.1)
     };
-    assert!((hpm_core::elastic::material::det(&r) - 1.0).abs() < 1e-12);
+    assert!((hpm_core::system::elastic::material::det(&r) - 1.0).abs() < 1e-12);
     for kind in KINDS {
         let mut cfg = ElasticConfig::<D>::new(dx, 1e-5);
-        cfg.hourglass = 1.0;
+        cfg.physics.hourglass = 1.0;
         let sim = ElasticSimulation::new(
             input(q0.clone(), dx, |_| Vector::<D>::zeros()),
             material(kind),
@@ -361,7 +360,7 @@ fn energy_error_is_second_order_in_dt() {
 fn incompressible_material_keeps_j_at_one_every_step() {
     let mut sim = spinning::<2>(MaterialKind::IncompressibleNeoHookean, 8, 2e-5);
     assert!(sim.has_constraints());
-    let tol = sim.config().solver.tolerance;
+    let tol = sim.config().solver.step.tolerance;
     // The Newton tolerance: measured 7.8e-11 at most over the steps, |J − 1| 3.5e-12 at the
     // end.
     sim.run(150).unwrap();
@@ -461,7 +460,7 @@ fn rejects_bad_input() {
     c.dt = 0.0;
     assert!(bad(good.clone(), c));
     let mut c = cfg.clone();
-    c.hourglass = -1.0;
+    c.physics.hourglass = -1.0;
     assert!(bad(good.clone(), c));
     // An isolated particle has no deformation gradient.
     let mut i = good.clone();
@@ -483,7 +482,7 @@ fn clamped_particles_stay_and_prescribed_ones_move() {
         }
     }
     let mut cfg = ElasticConfig::<2>::new(dx, 1e-5);
-    cfg.gravity = Vector::<2>::new(0.0, -9.81);
+    cfg.physics.gravity = Vector::<2>::new(0.0, -9.81);
     let mut sim =
         ElasticSimulation::new(inp, material(MaterialKind::StVenantKirchhoff), cfg).unwrap();
     sim.run(100).unwrap();
@@ -544,7 +543,7 @@ fn exact_newton_fallback_converges_to_the_same_solution() {
             Vector::<2>::new(-40.0 * x[1] + 8.0 * x[0], 40.0 * x[0])
         });
         let mut cfg = ElasticConfig::<2>::new(dx, 2e-4);
-        cfg.solver.exact_newton_after = after;
+        cfg.solver.step.exact_newton_after = after;
         cfg.threads = 1;
         let mut sim =
             ElasticSimulation::new(inp, material(MaterialKind::IncompressibleNeoHookean), cfg)
@@ -583,7 +582,7 @@ fn energy_error_with(kind: MaterialKind, dt: f64, t_end: f64, integrator: Integr
     });
     let mut cfg = ElasticConfig::<2>::new(dx, dt);
     cfg.threads = 2;
-    cfg.solver.integrator = integrator;
+    cfg.solver.step.integrator = integrator;
     let mut sim = ElasticSimulation::new(inp, material(kind), cfg).unwrap();
     sim.run((t_end / dt).round() as u64).unwrap();
     let h = sim.history();

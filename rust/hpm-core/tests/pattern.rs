@@ -1,9 +1,9 @@
 //! The Newton matrix's pattern against a straightforward construction: per column, the set
 //! of rows reached through a common fluid neighbour, over the whole neighbour lists.
 
-use hpm_core::fluid::{newton_pattern, FluidModel, Geometry};
-use hpm_core::neighbors::NeighborList;
+use hpm_core::geometry::neighbors::NeighborList;
 use hpm_core::scenes::StandingWave;
+use hpm_core::system::fluid::{newton_pattern, FluidModel, Geometry};
 use hpm_core::{Kernel, KernelKind, Kind, Vector};
 use std::collections::BTreeSet;
 

@@ -1,12 +1,12 @@
 //! Physics and behaviour of the fluid solver: conservation, exact gradients, Newton,
 //! hydrostatics, 2D and 3D, failure semantics.
 
-use hpm_core::fluid::{
+use hpm_core::geometry::neighbors::NeighborList;
+use hpm_core::scenes::StandingWave;
+use hpm_core::system::fluid::{
     assemble_newton_matrix, assemble_newton_matrix_by_merge, newton_pattern, CoreRepulsion,
     FluidModel, Geometry, PlanarWall,
 };
-use hpm_core::neighbors::NeighborList;
-use hpm_core::scenes::StandingWave;
 mod common;
 
 use common::spinning_drop;
@@ -702,8 +702,8 @@ fn newton_failure_names_the_step_and_keeps_the_last_good_state() {
     let (input, domain) = scene.build::<2>().unwrap();
     let mut cfg = Config::<2>::new(0.1, 4e-3);
     cfg.physics.gravity[1] = -9.81;
-    cfg.solver.max_newton = 1;
-    cfg.solver.tolerance = 1e-14;
+    cfg.solver.step.max_newton = 1;
+    cfg.solver.step.tolerance = 1e-14;
     let mut sim = Simulation::new(input, domain, cfg).unwrap();
     // Step until the capped Newton iteration fails, keeping the state before each step.
     let mut failure = None;
@@ -747,9 +747,9 @@ fn a_composition_that_fails_in_a_later_stage_is_rolled_back() {
         let (input, domain) = scene.build::<2>().unwrap();
         let mut cfg = Config::<2>::new(0.1, 4e-3);
         cfg.physics.gravity[1] = -9.81;
-        cfg.solver.integrator = hpm_core::Integrator::Yoshida4;
-        cfg.solver.max_newton = max_newton;
-        cfg.solver.tolerance = 1e-13;
+        cfg.solver.step.integrator = hpm_core::Integrator::Yoshida4;
+        cfg.solver.step.max_newton = max_newton;
+        cfg.solver.step.tolerance = 1e-13;
         let mut sim = Simulation::new(input, domain, cfg).unwrap();
         for _ in 0..20 {
             let before = sim.state().clone();
@@ -976,8 +976,8 @@ fn rattle_is_second_order_and_the_composition_fourth_order() {
         let mut cfg = Config::<2>::new(scene.spacing, dt);
         cfg.physics.gravity[1] = -9.81;
         cfg.physics.kernel = KernelKind::WendlandC4;
-        cfg.solver.tolerance = 1e-13;
-        cfg.solver.integrator = integrator;
+        cfg.solver.step.tolerance = 1e-13;
+        cfg.solver.step.integrator = integrator;
         let mut sim = Simulation::new(input, domain, cfg).unwrap();
         sim.advance((t_end / dt).round() as u64).unwrap();
         sim.positions()
@@ -1111,8 +1111,8 @@ fn a_restored_checkpoint_continues_bit_for_bit() {
         let (input, domain) = scene.build::<2>().unwrap();
         let mut cfg = Config::<2>::new(0.1, 4e-3);
         cfg.physics.gravity[1] = -9.81;
-        cfg.solver.linear_solver = hpm_core::LinearSolverKind::Cg;
-        cfg.solver.integrator = hpm_core::Integrator::Yoshida4;
+        cfg.solver.factor.linear_solver = hpm_core::LinearSolverKind::Cg;
+        cfg.solver.step.integrator = hpm_core::Integrator::Yoshida4;
         cfg.threads = threads;
         Simulation::new(input, domain, cfg).unwrap()
     };
@@ -1151,7 +1151,7 @@ fn the_symbolic_analysis_is_kept_across_list_rebuilds_and_resumes_bit_for_bit() 
         let mut cfg = Config::<2>::new(0.1, 4e-3);
         cfg.physics.gravity[1] = -9.81;
         cfg.skin = 0.05;
-        cfg.solver.symbolic_reuse = reuse;
+        cfg.solver.factor.symbolic_reuse = reuse;
         cfg.threads = threads;
         Simulation::new(input, domain, cfg).unwrap()
     };
@@ -1299,18 +1299,18 @@ fn random_hostile_input_gives_errors_never_panics() {
             .collect();
         let mut cfg = Config::<2>::new(rng.value(dx), rng.value(1e-3));
         cfg.physics.support = rng.value(2.5);
-        cfg.solver.tolerance = rng.value(1e-10);
+        cfg.solver.step.tolerance = rng.value(1e-10);
         cfg.skin = rng.value(0.3);
         cfg.physics.gravity = Vector::<2>::new(0.0, rng.value(-9.81));
         let hostile = rng.1 > 0.1;
         let pick = |rng: &mut Rng, k: u64| if hostile { rng.below(k) as usize } else { 2 };
-        cfg.solver.max_newton = [0, 1, 50, 100_000][pick(&mut rng, 4)];
+        cfg.solver.step.max_newton = [0, 1, 50, 100_000][pick(&mut rng, 4)];
         cfg.threads = [0, 1, 2, 5000][pick(&mut rng, 4)];
         if rng.below(3) == 0 {
             cfg.physics.free_surface = hpm_core::FreeSurface::Unilateral;
         }
         if rng.below(3) == 0 {
-            cfg.solver.linear_solver = hpm_core::LinearSolverKind::Cg;
+            cfg.solver.factor.linear_solver = hpm_core::LinearSolverKind::Cg;
         }
         let domain = if rng.below(3) == 0 {
             let hi = rng.value(1.2);

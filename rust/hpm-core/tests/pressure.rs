@@ -1,5 +1,5 @@
 //! The pressure as users see it: the kernel-smoothed multipliers beside the raw ones
-//! (`hpm_core::fluid::pressure`).
+//! (`hpm_core::system::fluid::pressure`).
 
 mod common;
 

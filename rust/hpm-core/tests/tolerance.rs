@@ -16,7 +16,7 @@ fn wave(tolerance: f64, steps: u64) -> (Vec<f64>, Vec<f64>, f64) {
     let walls = common::planar_bottom(&mut input, &scene);
     let mut cfg = Config::<2>::new(scene.spacing, 2e-3);
     cfg.physics.gravity[1] = -9.81;
-    cfg.solver.tolerance = tolerance;
+    cfg.solver.step.tolerance = tolerance;
     cfg.threads = 2;
     let mut sim = Simulation::with_planar_walls(input, domain, cfg, walls).unwrap();
     let volume = scene.spacing * scene.spacing;

@@ -82,34 +82,34 @@ pub(crate) fn build<const D: usize>(
     // Solver options left out keep the core's one set of defaults (`SolverOptions`).
     let o = &mut cfg.solver;
     if let Some(v) = config.tolerance {
-        o.tolerance = v;
+        o.step.tolerance = v;
     }
     if let Some(v) = config.max_newton {
-        o.max_newton = v;
+        o.step.max_newton = v;
     }
     if let Some(v) = &config.linear_solver {
-        o.linear_solver = LinearSolverKind::parse(v).map_err(to_py)?;
+        o.factor.linear_solver = LinearSolverKind::parse(v).map_err(to_py)?;
     }
     if let Some(v) = &config.ordering {
-        o.ordering = FactorOrdering::parse(v).map_err(to_py)?;
+        o.factor.ordering = FactorOrdering::parse(v).map_err(to_py)?;
     }
     if let Some(v) = &config.integrator {
-        o.integrator = Integrator::parse(v).map_err(to_py)?;
+        o.step.integrator = Integrator::parse(v).map_err(to_py)?;
     }
     if let Some(v) = config.symbolic_reuse {
-        o.symbolic_reuse = v;
+        o.factor.symbolic_reuse = v;
     }
     if let Some(v) = config.single_precision_solves {
-        o.single_precision_solves = v;
+        o.factor.single_precision_solves = v;
     }
     if let Some(v) = config.single_precision_factor {
-        o.single_precision_factor = v;
+        o.factor.single_precision_factor = v;
     }
     if let Some(v) = config.refactor_newton {
-        o.refactor_newton = v;
+        o.factor.refactor_newton = v;
     }
     if let Some(v) = config.defer_projection {
-        o.defer_projection = v;
+        o.step.defer_projection = v;
     }
     let input = ParticleInput {
         positions: q,

@@ -1,12 +1,10 @@
 //! Python class `ElasticSimulation`: hyperelastic Hamiltonian particle solids
-//! (`hpm_core::elastic`), 2D (plane strain) and 3D.
+//! (`hpm_core::system::elastic`), 2D (plane strain) and 3D.
 
 use crate::engine::{particles, per_particle, with_dim, Dims};
 use crate::{rows, to_py, vec2d};
-use hpm_core::elastic::{
-    BodyInput, ElasticConfig, ElasticSimulation as Core, ElasticState, Material, MaterialKind, Wall,
-};
-use hpm_core::{Integrator, KernelKind, Vector};
+use hpm_core::system::elastic::{BodyInput, ElasticState, Material, MaterialKind, Wall};
+use hpm_core::{ElasticConfig, ElasticSimulation as Core, Integrator, KernelKind, Vector};
 use numpy::{
     AllowTypeChange, IntoPyArray, PyArray1, PyArray2, PyArray3, PyArrayLike1, PyArrayLike2,
     PyArrayMethods, PyUntypedArrayMethods,
@@ -62,21 +60,21 @@ fn build<const D: usize>(
                 g.len()
             )));
         }
-        cfg.gravity = Vector::<D>::from_column_slice(&g);
+        cfg.physics.gravity = Vector::<D>::from_column_slice(&g);
     }
-    cfg.support = a.support;
-    cfg.kernel = a.kernel;
-    cfg.hourglass = a.hourglass;
-    cfg.contact_stiffness = a.contact_stiffness;
-    cfg.contact_distance = a.contact_distance;
+    cfg.physics.support = a.support;
+    cfg.physics.kernel = a.kernel;
+    cfg.physics.hourglass = a.hourglass;
+    cfg.physics.contact_stiffness = a.contact_stiffness;
+    cfg.physics.contact_distance = a.contact_distance;
     // Solver options left out keep the core's one set of defaults (`SolverOptions`).
     let o = &mut cfg.solver;
-    o.tolerance = a.tolerance.unwrap_or(o.tolerance);
-    o.max_newton = a.max_newton.unwrap_or(o.max_newton);
-    o.exact_newton_after = a.exact_newton_after.unwrap_or(o.exact_newton_after);
-    o.integrator = a.integrator.unwrap_or(o.integrator);
-    o.anderson = a.anderson.unwrap_or(o.anderson);
-    o.defer_projection = a.defer_projection.unwrap_or(o.defer_projection);
+    o.step.tolerance = a.tolerance.unwrap_or(o.step.tolerance);
+    o.step.max_newton = a.max_newton.unwrap_or(o.step.max_newton);
+    o.step.exact_newton_after = a.exact_newton_after.unwrap_or(o.step.exact_newton_after);
+    o.step.integrator = a.integrator.unwrap_or(o.step.integrator);
+    o.step.anderson = a.anderson.unwrap_or(o.step.anderson);
+    o.step.defer_projection = a.defer_projection.unwrap_or(o.step.defer_projection);
     cfg.threads = a.threads;
     for (w, (normal, offset)) in a.walls.into_iter().enumerate() {
         if normal.len() != D {
@@ -85,7 +83,7 @@ fn build<const D: usize>(
                 normal.len()
             )));
         }
-        cfg.walls.push(Wall {
+        cfg.physics.walls.push(Wall {
             normal: Vector::<D>::from_column_slice(&normal),
             offset,
         });
@@ -109,9 +107,9 @@ fn fingerprint<const D: usize>(sim: &Core<D>) -> Vec<f64> {
         sim.n_particles() as f64,
         D as f64,
         c.dt,
-        c.spacing,
-        c.support,
-        c.hourglass,
+        c.physics.spacing,
+        c.physics.support,
+        c.physics.hourglass,
         m.density,
         m.youngs_modulus,
         m.poisson_ratio,
@@ -391,16 +389,16 @@ crate::engine::engine_class!(ElasticSimulation {
             d.set_item("shear_modulus", m.mu)?;
             d.set_item("bulk_modulus", m.bulk_modulus())?;
             d.set_item("wave_speed", m.wave_speed())?;
-            d.set_item("spacing", c.spacing)?;
-            d.set_item("support", c.support)?;
+            d.set_item("spacing", c.physics.spacing)?;
+            d.set_item("support", c.physics.support)?;
             d.set_item("support_radius", s.kernel().radius())?;
-            d.set_item("kernel", c.kernel.name())?;
+            d.set_item("kernel", c.physics.kernel.name())?;
             d.set_item("dt", c.dt)?;
-            d.set_item("hourglass", c.hourglass)?;
-            d.set_item("gravity", c.gravity.as_slice().to_vec())?;
-            d.set_item("contact_distance", c.contact_distance)?;
-            d.set_item("contact_stiffness", c.contact_stiffness.unwrap_or(m.youngs_modulus))?;
-            d.set_item("n_walls", c.walls.len())?;
+            d.set_item("hourglass", c.physics.hourglass)?;
+            d.set_item("gravity", c.physics.gravity.as_slice().to_vec())?;
+            d.set_item("contact_distance", c.physics.contact_distance)?;
+            d.set_item("contact_stiffness", c.physics.contact_stiffness.unwrap_or(m.youngs_modulus))?;
+            d.set_item("n_walls", c.physics.walls.len())?;
             crate::engine::set_solver_options(&d, &c.solver)?;
             d.set_item("threads", c.threads)?;
             d.set_item("n_particles", s.n_particles())?;

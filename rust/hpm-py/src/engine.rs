@@ -2,8 +2,8 @@
 //! the GIL released, diagnostics as columns, timers. A class is declared with
 //! [`engine_class!`], which adds these methods to its own.
 
-use hpm_core::integrate::Engine;
 use hpm_core::system::ConstrainedSystem;
+use hpm_core::Engine;
 use hpm_core::{PhaseTimers, SolverOptions, StepDiagnostics};
 use numpy::{AllowTypeChange, IntoPyArray, PyArrayLike1, PyArrayLike2, PyArrayMethods};
 use pyo3::prelude::*;
@@ -115,7 +115,7 @@ impl Record for StepDiagnostics {
     }
 }
 
-impl Record for hpm_core::elastic::ElasticDiagnostics {
+impl Record for hpm_core::system::elastic::ElasticDiagnostics {
     fn columns(&self) -> Vec<(&'static str, f64, bool)> {
         vec![
             ("step", self.step as f64, true),
@@ -200,23 +200,23 @@ pub(crate) fn timers_dict<'py>(py: Python<'py>, t: &PhaseTimers) -> PyResult<Bou
 
 /// Every solver option into `d` (the names of the Python constructors' arguments).
 pub(crate) fn set_solver_options(d: &Bound<'_, PyDict>, o: &SolverOptions) -> PyResult<()> {
-    d.set_item("tolerance", o.tolerance)?;
-    d.set_item("max_newton", o.max_newton)?;
-    d.set_item("linear_solver", o.linear_solver.name())?;
-    d.set_item("ordering", o.ordering.name())?;
-    d.set_item("projection_tolerance", o.projection_tolerance)?;
-    d.set_item("newton_cg_tolerance", o.newton_cg_tolerance)?;
-    d.set_item("cg_max_iterations", o.cg_max_iterations)?;
-    d.set_item("refactor_newton", o.refactor_newton)?;
-    d.set_item("refactor_cg", o.refactor_cg)?;
-    d.set_item("refactor_max_age", o.refactor_max_age)?;
-    d.set_item("symbolic_reuse", o.symbolic_reuse)?;
-    d.set_item("single_precision_solves", o.single_precision_solves)?;
-    d.set_item("single_precision_factor", o.single_precision_factor)?;
-    d.set_item("integrator", o.integrator.name())?;
-    d.set_item("anderson", o.anderson)?;
-    d.set_item("exact_newton_after", o.exact_newton_after)?;
-    d.set_item("defer_projection", o.defer_projection)?;
+    d.set_item("tolerance", o.step.tolerance)?;
+    d.set_item("max_newton", o.step.max_newton)?;
+    d.set_item("linear_solver", o.factor.linear_solver.name())?;
+    d.set_item("ordering", o.factor.ordering.name())?;
+    d.set_item("projection_tolerance", o.factor.projection_tolerance)?;
+    d.set_item("newton_cg_tolerance", o.factor.newton_cg_tolerance)?;
+    d.set_item("cg_max_iterations", o.factor.cg_max_iterations)?;
+    d.set_item("refactor_newton", o.factor.refactor_newton)?;
+    d.set_item("refactor_cg", o.factor.refactor_cg)?;
+    d.set_item("refactor_max_age", o.factor.refactor_max_age)?;
+    d.set_item("symbolic_reuse", o.factor.symbolic_reuse)?;
+    d.set_item("single_precision_solves", o.factor.single_precision_solves)?;
+    d.set_item("single_precision_factor", o.factor.single_precision_factor)?;
+    d.set_item("integrator", o.step.integrator.name())?;
+    d.set_item("anderson", o.step.anderson)?;
+    d.set_item("exact_newton_after", o.step.exact_newton_after)?;
+    d.set_item("defer_projection", o.step.defer_projection)?;
     Ok(())
 }
 

@@ -64,7 +64,7 @@ fn to_py(e: HpmError) -> PyErr {
 /// A symmetric matrix stored as its lower triangle over the fluid particles in internal
 /// order, as a full CSR matrix whose row `r` is the `r`-th fluid particle in user order.
 fn full_csr_user_order(
-    a: &hpm_core::solver::SymmetricMatrix,
+    a: &hpm_core::linalg::SymmetricMatrix,
     order: &[usize],
     n_fluid: usize,
 ) -> (Vec<i64>, Vec<i64>, Vec<f64>) {

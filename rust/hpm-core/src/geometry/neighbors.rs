@@ -6,7 +6,7 @@
 
 use crate::domain::Domain;
 use crate::error::{invalid, Result};
-use crate::Vector;
+use crate::math::Vector;
 use rayon::prelude::*;
 
 /// Grid cells allowed per particle (with at least [`MIN_CELL_CAP`] in all).

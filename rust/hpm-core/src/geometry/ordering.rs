@@ -9,7 +9,7 @@
 //! On the paper's standing wave this gives a factor about half the size of AMD's (see
 //! `docs/method.md`), which halves the cost of every triangular solve.
 
-use crate::Vector;
+use crate::math::Vector;
 use std::sync::atomic::{AtomicU32, Ordering::Relaxed};
 
 /// Below this many vertices a part is not dissected further (its vertices keep the order

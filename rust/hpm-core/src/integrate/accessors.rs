@@ -1,11 +1,12 @@
 //! State changes and accessors of the engine, for every system alike.
 
 use super::engine::Engine;
+use super::options::SolverOptions;
 use crate::diagnostics::PhaseTimers;
 use crate::error::{invalid, Result};
+use crate::math::Vector;
 use crate::state::State;
 use crate::system::{At, ConstrainedSystem};
-use crate::Vector;
 
 impl<S: ConstrainedSystem<D>, const D: usize> Engine<S, D> {
     /// Replaces the state by `state` (same sizes, finite), re-evaluating the system; the
@@ -62,7 +63,7 @@ impl<S: ConstrainedSystem<D>, const D: usize> Engine<S, D> {
             });
             return invalid(format!("cannot load state: {e}"));
         }
-        self.solver.mark_due();
+        super::factor_policy::invalidate(&mut self.solver);
         // Its momenta are integer-time ones (a restored deferred projection is set after).
         self.set_deferred_dt(None);
         Ok(())
@@ -141,7 +142,7 @@ impl<S: ConstrainedSystem<D>, const D: usize> Engine<S, D> {
     ) -> (
         S,
         State<D>,
-        crate::integrate::SolverOptions,
+        SolverOptions,
         f64,
         std::sync::Arc<rayon::ThreadPool>,
     ) {
@@ -154,7 +155,7 @@ impl<S: ConstrainedSystem<D>, const D: usize> Engine<S, D> {
     pub fn state(&self) -> &State<D> {
         &self.state
     }
-    pub fn options(&self) -> &crate::integrate::SolverOptions {
+    pub fn options(&self) -> &SolverOptions {
         &self.options
     }
     pub fn dt(&self) -> f64 {

@@ -2,11 +2,11 @@
 //! layout, so that a restored run continues bit for bit.
 
 use super::engine::Engine;
+use crate::constraint::factor::{FactorState, Precond};
 use crate::error::{invalid, Result};
-use crate::linalg::constraint::{FactorState, Precond, SolveContext};
 use crate::linalg::LinearSolverKind;
+use crate::math::Vector;
 use crate::system::{At, ConstrainedSystem};
-use crate::Vector;
 
 /// How to rebuild the Cholesky factor of a checkpoint exactly.
 #[derive(Clone, Debug, PartialEq)]
@@ -24,8 +24,9 @@ pub struct FactorCheckpoint<const D: usize> {
 }
 
 /// The layout of [`Checkpoint`] and of the fingerprints it is checked by: 1 was the
-/// layout before the one integrator (no field), 2 the present one.
-pub const CHECKPOINT_FORMAT: u32 = 2;
+/// layout before the one integrator (no field), 2 the one before the solver options split
+/// into the integrator's and the factor's, 3 the present one.
+pub const CHECKPOINT_FORMAT: u32 = 3;
 
 /// FNV-1a, 64 bit, of a text (the fingerprints of a scene's parameters).
 pub fn fnv1a(text: &str) -> u64 {
@@ -168,31 +169,23 @@ impl<S: ConstrainedSystem<D>, const D: usize> Engine<S, D> {
 
     fn restore_inner(&mut self, c: &Checkpoint<D>) -> Result<()> {
         self.solver.precond = Precond::Empty;
-        self.solver.mark_due();
+        super::factor_policy::invalidate(&mut self.solver);
         let mut rebuilt_factor = None;
-        if let (Some(f), LinearSolverKind::Cholesky) = (&c.factor, self.options.linear_solver) {
+        if let (Some(f), LinearSolverKind::Cholesky) =
+            (&c.factor, self.options.factor.linear_solver)
+        {
             // The factor: pattern and values as they were built. Both depend on the
             // positions only, so fresh lists at those positions reproduce them bit for bit.
             self.set_mobile(&f.pattern_positions);
             self.relist()?;
             self.system.evaluate(At::Current, &self.state.q)?;
-            let mut cx = SolveContext::new(
-                &self.options,
-                &self.state.active,
-                self.state.step,
-                &mut self.timers,
-            );
+            let mut cx = self.options.solve_context(&self.state, &mut self.timers);
             let (mut chol, mut matrix) = self.solver.analyse(&self.system, At::Current, &mut cx)?;
             self.set_mobile(&f.factor_positions);
             self.relist()?;
             self.system.evaluate(At::Current, &self.state.q)?;
             self.state.active.copy_from_slice(&f.factor_active);
-            let mut cx = SolveContext::new(
-                &self.options,
-                &self.state.active,
-                self.state.step,
-                &mut self.timers,
-            );
+            let mut cx = self.options.solve_context(&self.state, &mut self.timers);
             self.solver
                 .factor(&self.system, At::Current, &mut chol, &mut matrix, &mut cx)?;
             rebuilt_factor = Some((chol, matrix, f.age, f.rebuilds_since_analysis));
@@ -212,7 +205,7 @@ impl<S: ConstrainedSystem<D>, const D: usize> Engine<S, D> {
                 age,
                 analysed_at: c.rebuilds.wrapping_sub(since),
             };
-        } else if self.options.linear_solver == LinearSolverKind::Cg {
+        } else if self.options.factor.linear_solver == LinearSolverKind::Cg {
             self.solver.precond = Precond::Jacobi {
                 inv_diag: Vec::new(),
             };

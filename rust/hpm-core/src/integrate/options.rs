@@ -1,8 +1,11 @@
-//! The integrator's and the constraint solver's options: one set of defaults for every
-//! system, the command line and the Python constructors.
+//! The integrator's options ([`StepOptions`]) beside the constraint solver's
+//! ([`FactorOptions`]), together [`SolverOptions`]: one set of defaults for every system,
+//! the command line and the Python constructors.
 
+use crate::constraint::{FactorOptions, SolveContext};
+use crate::diagnostics::PhaseTimers;
 use crate::error::{invalid, Result};
-use crate::linalg::{FactorOrdering, LinearSolverKind};
+use crate::state::State;
 
 /// Time integrators.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -45,40 +48,14 @@ pub const YOSHIDA4: [f64; 3] = [
     1.351_207_191_959_657_8,
 ];
 
-/// How the position constraints and the momentum projection are solved.
+/// What the integrator needs: the scheme, the Newton iteration and the projection's form.
 #[derive(Clone, Debug, PartialEq)]
-pub struct SolverOptions {
+pub struct StepOptions {
+    pub integrator: Integrator,
     /// Newton tolerance on the dimensionless residual `max_i |r_i|` (`|g_i|/V_i` for the
     /// fluid, `|J_i − 1|` for an incompressible solid).
     pub tolerance: f64,
     pub max_newton: usize,
-    pub linear_solver: LinearSolverKind,
-    /// Fill-reducing ordering of the Cholesky factor.
-    pub ordering: FactorOrdering,
-    /// Relative tolerance of the momentum-projection solve (PCG).
-    pub projection_tolerance: f64,
-    /// Relative tolerance of each Newton linear solve when no factor is kept (`cg`).
-    pub newton_cg_tolerance: f64,
-    pub cg_max_iterations: usize,
-    /// Lagged Cholesky: refactorise when a step needed more Newton iterations than this…
-    /// The default, 0, refactorises at `q^{n+1}` after every step that iterated.
-    pub refactor_newton: u32,
-    /// …or more projection PCG iterations than this…
-    pub refactor_cg: u32,
-    /// …or the factor is this many steps old.
-    pub refactor_max_age: u64,
-    /// Neighbour-list rebuilds across which the factor's pattern and symbolic analysis
-    /// are kept (0: analyse again after every rebuild).
-    pub symbolic_reuse: u64,
-    /// Run the Cholesky solves in single precision on a rounded copy of the factor.
-    pub single_precision_solves: bool,
-    /// Run the tree-parallel factorisation itself in single precision (a non-positive
-    /// pivot is redone in double precision, and a stage whose Newton iteration fails with
-    /// a single-precision factor is redone once with a double-precision one). On by
-    /// default: the paper's case and the accurate preset meet their targets with it
-    /// (`docs/method.md`), at half the factorisation's time.
-    pub single_precision_factor: bool,
-    pub integrator: Integrator,
     /// Anderson-acceleration window of the Newton iteration (0: plain quasi-Newton).
     pub anderson: usize,
     /// Newton iterations after which the exact (nonsymmetric) Jacobian is used.
@@ -90,23 +67,12 @@ pub struct SolverOptions {
     pub defer_projection: bool,
 }
 
-impl Default for SolverOptions {
+impl Default for StepOptions {
     fn default() -> Self {
         Self {
+            integrator: Integrator::Rattle,
             tolerance: 1e-10,
             max_newton: 50,
-            linear_solver: LinearSolverKind::Cholesky,
-            ordering: FactorOrdering::NestedDissection,
-            projection_tolerance: 1e-12,
-            newton_cg_tolerance: 1e-3,
-            cg_max_iterations: 5000,
-            refactor_newton: 0,
-            refactor_cg: 12,
-            refactor_max_age: 200,
-            symbolic_reuse: 1,
-            single_precision_solves: true,
-            single_precision_factor: true,
-            integrator: Integrator::Rattle,
             anderson: 4,
             exact_newton_after: 10,
             defer_projection: false,
@@ -114,7 +80,7 @@ impl Default for SolverOptions {
     }
 }
 
-impl SolverOptions {
+impl StepOptions {
     pub fn validate(&self) -> Result<()> {
         if !(self.tolerance.is_finite() && self.tolerance > 0.0 && self.tolerance < 1.0) {
             return invalid(format!(
@@ -128,17 +94,37 @@ impl SolverOptions {
                 self.max_newton
             ));
         }
-        for (name, v) in [
-            ("projection_tolerance", self.projection_tolerance),
-            ("newton_cg_tolerance", self.newton_cg_tolerance),
-        ] {
-            if !(v.is_finite() && v > 0.0 && v < 1.0) {
-                return invalid(format!("{name} must lie in (0, 1), got {v}"));
-            }
-        }
-        if self.cg_max_iterations == 0 {
-            return invalid("cg_max_iterations must be positive");
-        }
         Ok(())
+    }
+}
+
+/// How the position constraints and the momentum projection are solved: the integrator's
+/// part and the constraint solver's.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct SolverOptions {
+    pub step: StepOptions,
+    pub factor: FactorOptions,
+}
+
+impl SolverOptions {
+    pub fn validate(&self) -> Result<()> {
+        self.step.validate()?;
+        self.factor.validate()
+    }
+
+    /// The constraint solver's context for a solve with the active set of `state`, in the
+    /// step after `state.step`.
+    pub(crate) fn solve_context<'a, const D: usize>(
+        &'a self,
+        state: &'a State<D>,
+        timers: &'a mut PhaseTimers,
+    ) -> SolveContext<'a> {
+        SolveContext::new(
+            &self.factor,
+            self.step.tolerance,
+            &state.active,
+            state.step,
+            timers,
+        )
     }
 }

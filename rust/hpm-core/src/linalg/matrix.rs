@@ -85,7 +85,7 @@ impl LinearSolverKind {
 pub enum FactorOrdering {
     /// faer's approximate minimum degree.
     Amd,
-    /// Geometric nested dissection on the particle positions (`crate::ordering`).
+    /// Geometric nested dissection on the particle positions (`crate::geometry::ordering`).
     NestedDissection,
 }
 

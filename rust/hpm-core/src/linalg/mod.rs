@@ -12,7 +12,6 @@
 
 mod anderson;
 mod cholesky;
-pub mod constraint;
 mod krylov;
 mod matrix;
 #[cfg(test)]
@@ -21,6 +20,5 @@ pub mod treesolve;
 
 pub use anderson::Anderson;
 pub use cholesky::Cholesky;
-pub use constraint::ConstraintSolver;
 pub use krylov::{dot, Bicgstab, Pcg, Stopping};
 pub use matrix::{FactorOrdering, LinearSolverKind, SymmetricMatrix};

@@ -2,8 +2,8 @@
 
 use crate::domain::Domain;
 use crate::error::{invalid, Result};
-use crate::simulation::{Kind, ParticleInput};
-use crate::Vector;
+use crate::front::fluid::{Kind, ParticleInput};
+use crate::math::Vector;
 
 /// The paper's standing wave (§3(1)): depth `h`, wavelength `λ` = box width, periodic in x
 /// (and z in 3D), bottom wall at `y = −h`, initial surface `η0(x) = A cos(k(x + λ/2))`,

@@ -20,7 +20,7 @@ pub mod sum;
 
 use crate::error::Result;
 use crate::linalg::SymmetricMatrix;
-use crate::Vector;
+use crate::math::Vector;
 
 /// Which of a system's two evaluated configurations an operation refers to.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

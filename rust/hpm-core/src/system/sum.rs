@@ -8,8 +8,8 @@
 use super::{At, ConstrainedSystem, StepCounts};
 use crate::error::Result;
 use crate::linalg::SymmetricMatrix;
+use crate::math::Vector;
 use crate::state::State;
-use crate::Vector;
 
 /// `A + B`.
 pub struct Sum<A, B, const D: usize> {

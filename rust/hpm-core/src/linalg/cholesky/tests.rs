@@ -3,7 +3,7 @@
 
 use super::*;
 use crate::geometry::ordering::nested_dissection;
-use crate::Vector;
+use crate::math::Vector;
 use faer::sparse::linalg::SupernodalThreshold;
 
 /// The scatter map as it was before the packed counting sort: bucket the entries by

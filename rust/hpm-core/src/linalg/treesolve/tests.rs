@@ -2,7 +2,7 @@
 
 use crate::geometry::ordering::{nested_dissection, DEFAULT_LEAF};
 use crate::linalg::{Cholesky, SymmetricMatrix};
-use crate::Vector;
+use crate::math::Vector;
 use faer::Par;
 
 /// An SPD matrix with a wide stencil on an `m × m` grid (pairs within distance 2.9),

@@ -17,7 +17,7 @@ use crate::domain::Domain;
 use crate::error::{invalid, HpmError, Result};
 use crate::geometry::neighbors::NeighborList;
 use crate::kernel::Kernel;
-use crate::Vector;
+use crate::math::Vector;
 use rayon::prelude::*;
 
 /// Reference neighbour data, one entry per slot of the CSR lists (self slot included).
@@ -99,7 +99,7 @@ impl<const D: usize> Reference<D> {
                 }
                 // B ≈ −I for a full neighbourhood; a near-singular B means too few
                 // (or collinear) neighbours.
-                if crate::elastic::material::det(&bm).abs() < 1e-6 {
+                if super::material::det(&bm).abs() < 1e-6 {
                     return Err(i);
                 }
                 let binv_t = inverse(&bm).ok_or(i)?.transpose();

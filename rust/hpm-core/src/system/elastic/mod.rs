@@ -20,149 +20,26 @@
 pub mod body;
 pub mod material;
 mod model;
+pub mod physics;
 
 pub use body::Reference;
 pub use material::{Mat, Material, MaterialKind};
+pub use model::Energies;
+pub use physics::{BodyInput, ElasticPhysics, Wall};
 
-use crate::diagnostics::PhaseTimers;
 use crate::error::{invalid, Result};
 use crate::geometry::neighbors::{CellScratch, NeighborList};
-use crate::integrate::{thread_pool, Engine, SolverOptions};
-use crate::kernel::{Kernel, KernelKind};
+use crate::kernel::Kernel;
 use crate::linalg::SymmetricMatrix;
+use crate::math::Vector;
 use crate::state::State;
 use crate::system::fluid::accumulate_momenta;
 use crate::system::{At, ConstrainedSystem, StepCounts};
-use crate::Vector;
 use model::{Model, ParticleWork, Pattern, Work};
-use std::sync::Arc;
-
-/// A planar wall: particles are pushed back into `normal · x ≥ offset`.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Wall<const D: usize> {
-    pub normal: Vector<D>,
-    pub offset: f64,
-}
-
-/// Settings of an elastic simulation.
-#[derive(Clone, Debug)]
-pub struct ElasticConfig<const D: usize> {
-    pub dt: f64,
-    /// Reference particle spacing (sets the kernel radius and the contact distance).
-    pub spacing: f64,
-    /// Kernel support radius in units of `spacing`.
-    pub support: f64,
-    pub kernel: KernelKind,
-    /// Dimensionless hourglass stiffness κ (0: off); the energy is
-    /// `κ μ/2 Σ_i Σ_j V_i V_j f_ij |x_ij − F_i X_ij|²/|X_ij|²`.
-    pub hourglass: f64,
-    pub gravity: Vector<D>,
-    /// Stiffness `K_c` (Pa) of the contact and wall potentials; `None`: Young's modulus.
-    pub contact_stiffness: Option<f64>,
-    /// Contact distance between particles of different bodies, in units of `spacing`
-    /// (walls act within half of it).
-    pub contact_distance: f64,
-    pub walls: Vec<Wall<D>>,
-    /// The integrator and the constraint solver (incompressible material); the Newton
-    /// tolerance applies to `max_i |J_i − 1|`.
-    pub solver: SolverOptions,
-    /// Worker threads (0: all cores). Results do not depend on it.
-    pub threads: usize,
-}
-
-impl<const D: usize> ElasticConfig<D> {
-    /// Defaults for a spacing and a time step.
-    pub fn new(spacing: f64, dt: f64) -> Self {
-        Self {
-            dt,
-            spacing,
-            support: 2.5,
-            kernel: KernelKind::WendlandC2,
-            hourglass: 0.1,
-            gravity: Vector::<D>::zeros(),
-            contact_stiffness: None,
-            contact_distance: 1.0,
-            walls: Vec::new(),
-            solver: SolverOptions::default(),
-            threads: 0,
-        }
-    }
-
-    fn validate(&self) -> Result<()> {
-        if !(self.dt.is_finite() && self.dt > 0.0) {
-            return invalid(format!("dt must be positive and finite, got {}", self.dt));
-        }
-        if !(self.spacing.is_finite() && self.spacing > 0.0) {
-            return invalid(format!(
-                "spacing must be positive and finite, got {}",
-                self.spacing
-            ));
-        }
-        if !(self.support.is_finite() && (1.0..=20.0).contains(&self.support)) {
-            return invalid(format!(
-                "support must lie in [1, 20] spacings, got {}",
-                self.support
-            ));
-        }
-        if !(self.hourglass.is_finite() && self.hourglass >= 0.0) {
-            return invalid(format!(
-                "hourglass stiffness must be non-negative, got {}",
-                self.hourglass
-            ));
-        }
-        if self.gravity.iter().any(|g| !g.is_finite()) {
-            return invalid("gravity must be finite");
-        }
-        if let Some(k) = self.contact_stiffness {
-            if !(k.is_finite() && k >= 0.0) {
-                return invalid(format!("contact stiffness must be non-negative, got {k}"));
-            }
-        }
-        if !(self.contact_distance.is_finite() && self.contact_distance > 0.0) {
-            return invalid(format!(
-                "contact distance must be positive, got {}",
-                self.contact_distance
-            ));
-        }
-        for (w, wall) in self.walls.iter().enumerate() {
-            let n = wall.normal.norm();
-            if !(n.is_finite() && n > 0.0 && wall.offset.is_finite()) {
-                return invalid(format!(
-                    "wall {w} needs a finite non-zero normal and offset"
-                ));
-            }
-        }
-        self.solver.validate()?;
-        Ok(())
-    }
-}
-
-/// The particles of one or more bodies. Reference configuration = initial positions.
-#[derive(Clone, Debug, Default)]
-pub struct BodyInput<const D: usize> {
-    pub positions: Vec<Vector<D>>,
-    pub velocities: Vec<Vector<D>>,
-    pub masses: Vec<f64>,
-    /// Body id per particle (particles interact elastically only within their body and
-    /// through contact between bodies).
-    pub body: Vec<u32>,
-    /// Particles whose motion is prescribed: they move with their initial velocity
-    /// forever (zero: clamped).
-    pub prescribed: Vec<bool>,
-}
 
 /// The dynamic state of an elastic simulation (the engine's [`State`]): a prescribed
 /// particle keeps its initial momentum and drifts with `p/m`.
 pub type ElasticState<const D: usize> = State<D>;
-
-/// Energies of the potential part at one configuration.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct Energies {
-    pub strain: f64,
-    pub hourglass: f64,
-    pub gravity: f64,
-    pub contact: f64,
-}
 
 /// What one step measured.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -202,7 +79,6 @@ struct Slot<const D: usize> {
 /// Hyperelastic bodies: strain, hourglass, gravity, contact and wall potentials, and (for
 /// an incompressible material) one constraint `J_i − 1 = 0` per free particle.
 pub struct ElasticSystem<const D: usize> {
-    config: ElasticConfig<D>,
     model: Model<D>,
     kernel: Kernel<D>,
     pattern: Option<Pattern>,
@@ -225,11 +101,127 @@ fn new_work<const D: usize>(n: usize, pairs: usize) -> Work<D> {
 }
 
 impl<const D: usize> ElasticSystem<D> {
+    /// The bodies of `input` (checked by the caller: sizes, finite, positive masses) of
+    /// `material` with `physics`, their reference neighbours and (incompressible material
+    /// only) the constraint rows. Returns the system and its number of constraints.
+    pub fn new(
+        input: &BodyInput<D>,
+        material: Material,
+        physics: &ElasticPhysics<D>,
+    ) -> Result<(Self, usize)> {
+        let n = input.positions.len();
+        let kernel = Kernel::<D>::new(physics.kernel, physics.support * physics.spacing)?;
+        let volume: Vec<f64> = input.masses.iter().map(|m| m / material.density).collect();
+        let reference = Reference::build(&input.positions, &volume, &input.body, &kernel)?;
+        let multibody = input.body.iter().any(|&b| b != input.body[0]);
+        let walls = physics
+            .walls
+            .iter()
+            .map(|w| {
+                let norm = w.normal.norm();
+                Wall {
+                    normal: w.normal / norm,
+                    offset: w.offset / norm,
+                }
+            })
+            .collect();
+        let free: Vec<bool> = input.prescribed.iter().map(|p| !p).collect();
+        let model = Model {
+            material,
+            reference,
+            mass: input.masses.clone(),
+            volume,
+            free,
+            body: input.body.clone(),
+            gravity: physics.gravity,
+            hourglass_modulus: physics.hourglass * material.mu,
+            contact_stiffness: physics.contact_stiffness.unwrap_or(material.youngs_modulus),
+            contact_radius: physics.contact_distance * physics.spacing,
+            wall_radius: 0.5 * physics.contact_distance * physics.spacing,
+            walls,
+            multibody,
+        };
+        let pairs = model.reference.nl.pairs();
+        let pattern = if material.incompressible() {
+            Some(Pattern::build(&model)?)
+        } else {
+            None
+        };
+        let nc = pattern.as_ref().map_or(0, |p| p.map.rows.len());
+        let slot = || Slot {
+            work: new_work(n, pairs),
+            cof: Vec::new(),
+            source: Vec::new(),
+        };
+        let system = ElasticSystem {
+            free_mass: input.masses.clone(),
+            model,
+            kernel,
+            pattern,
+            current: slot(),
+            new: slot(),
+        };
+        Ok((system, nc))
+    }
+
     fn slot(&self, at: At) -> &Slot<D> {
         match at {
             At::Current => &self.current,
             At::New => &self.new,
         }
+    }
+
+    /// Total potential `U(q)` (strain + hourglass + gravity + contact) and its gradient at
+    /// arbitrary positions (for tests and analysis; nothing is changed).
+    pub fn potential_at(&self, q: &[Vector<D>]) -> Result<(f64, Vec<Vector<D>>)> {
+        let m = &self.model;
+        if q.len() != m.mass.len() {
+            return invalid("potential_at: wrong number of positions");
+        }
+        let mut work = new_work(q.len(), m.reference.nl.pairs());
+        m.evaluate(q, &mut work)?;
+        let e = work.energies;
+        Ok((e.strain + e.hourglass + e.gravity + e.contact, work.grad))
+    }
+    /// Deformation gradients at the current positions.
+    pub fn deformation_gradients(&self) -> Vec<Mat<D>> {
+        self.current.work.part.iter().map(|w| w.f).collect()
+    }
+    /// `J_i = det F_i` at the current positions.
+    pub fn jacobians(&self) -> Vec<f64> {
+        let part = &self.current.work.part;
+        part.iter().map(|w| material::det(&w.f)).collect()
+    }
+    /// Energies at the current positions.
+    pub fn energies(&self) -> Energies {
+        self.current.work.energies
+    }
+    pub fn particle_masses(&self) -> &[f64] {
+        &self.model.mass
+    }
+    pub fn volumes(&self) -> &[f64] {
+        &self.model.volume
+    }
+    pub fn bodies(&self) -> &[u32] {
+        &self.model.body
+    }
+    /// Whether each particle moves freely (not prescribed).
+    pub fn free(&self) -> &[bool] {
+        &self.model.free
+    }
+    pub fn material(&self) -> &Material {
+        &self.model.material
+    }
+    pub fn kernel(&self) -> &Kernel<D> {
+        &self.kernel
+    }
+    /// Whether the system has constraints (incompressible material only).
+    pub fn has_constraints(&self) -> bool {
+        self.pattern.is_some()
+    }
+    /// Reference neighbour pairs (self included).
+    pub fn reference_pairs(&self) -> usize {
+        self.model.reference.nl.pairs()
     }
 }
 
@@ -389,215 +381,5 @@ impl<const D: usize> ConstrainedSystem<D> for ElasticSystem<D> {
             contact_pairs: work.contact_pairs,
             min_jacobian: min_j,
         }
-    }
-}
-
-/// A set of hyperelastic bodies advanced by Störmer–Verlet (compressible) or RATTLE
-/// (incompressible), or their fourth-order composition.
-pub type ElasticSimulation<const D: usize> = Engine<ElasticSystem<D>, D>;
-
-impl<const D: usize> Engine<ElasticSystem<D>, D> {
-    /// Builds the bodies, their reference neighbours and (incompressible material only)
-    /// the constraint rows; records the step-0 diagnostics.
-    pub fn new(input: BodyInput<D>, material: Material, config: ElasticConfig<D>) -> Result<Self> {
-        config.validate()?;
-        let n = input.positions.len();
-        if n == 0 {
-            return invalid("an elastic simulation needs at least one particle");
-        }
-        if input.velocities.len() != n
-            || input.masses.len() != n
-            || input.body.len() != n
-            || input.prescribed.len() != n
-        {
-            return invalid(format!(
-                "positions ({n}), velocities ({}), masses ({}), body ({}) and prescribed ({}) \
-                 must have the same length",
-                input.velocities.len(),
-                input.masses.len(),
-                input.body.len(),
-                input.prescribed.len()
-            ));
-        }
-        for i in 0..n {
-            if input.positions[i].iter().any(|x| !x.is_finite()) {
-                return invalid(format!("positions[{i}] is not finite"));
-            }
-            if input.velocities[i].iter().any(|x| !x.is_finite()) {
-                return invalid(format!("velocities[{i}] is not finite"));
-            }
-            let m = input.masses[i];
-            if !(m.is_finite() && m > 0.0) {
-                return invalid(format!("masses[{i}] must be positive and finite, got {m}"));
-            }
-        }
-        let pool = Arc::new(thread_pool(config.threads)?);
-        let kernel = Kernel::<D>::new(config.kernel, config.support * config.spacing)?;
-        let volume: Vec<f64> = input.masses.iter().map(|m| m / material.density).collect();
-        let reference =
-            pool.install(|| Reference::build(&input.positions, &volume, &input.body, &kernel))?;
-        let multibody = input.body.iter().any(|&b| b != input.body[0]);
-        let walls = config
-            .walls
-            .iter()
-            .map(|w| {
-                let norm = w.normal.norm();
-                Wall {
-                    normal: w.normal / norm,
-                    offset: w.offset / norm,
-                }
-            })
-            .collect();
-        let free: Vec<bool> = input.prescribed.iter().map(|p| !p).collect();
-        let model = Model {
-            material,
-            reference,
-            mass: input.masses.clone(),
-            volume,
-            free,
-            body: input.body.clone(),
-            gravity: config.gravity,
-            hourglass_modulus: config.hourglass * material.mu,
-            contact_stiffness: config.contact_stiffness.unwrap_or(material.youngs_modulus),
-            contact_radius: config.contact_distance * config.spacing,
-            wall_radius: 0.5 * config.contact_distance * config.spacing,
-            walls,
-            multibody,
-        };
-        let pairs = model.reference.nl.pairs();
-        let p: Vec<Vector<D>> = input
-            .velocities
-            .iter()
-            .zip(&input.masses)
-            .map(|(v, m)| v * *m)
-            .collect();
-        let pattern = if material.incompressible() {
-            Some(pool.install(|| Pattern::build(&model))?)
-        } else {
-            None
-        };
-        let nc = pattern.as_ref().map_or(0, |p| p.map.rows.len());
-        let slot = || Slot {
-            work: new_work(n, pairs),
-            cof: Vec::new(),
-            source: Vec::new(),
-        };
-        let system = ElasticSystem {
-            free_mass: input.masses.clone(),
-            model,
-            kernel,
-            pattern,
-            current: slot(),
-            new: slot(),
-            config: config.clone(),
-        };
-        let options = config.solver.clone();
-        Engine::build(
-            system,
-            input.positions,
-            p,
-            vec![true; nc],
-            options,
-            config.dt,
-            pool,
-        )
-    }
-
-    /// Total potential `U(q)` (strain + hourglass + gravity + contact) and its gradient at
-    /// arbitrary positions (for tests and analysis; the state is not changed).
-    pub fn potential_at(&self, q: &[Vector<D>]) -> Result<(f64, Vec<Vector<D>>)> {
-        let m = &self.system.model;
-        if q.len() != m.mass.len() {
-            return invalid("potential_at: wrong number of positions");
-        }
-        let mut work = new_work(q.len(), m.reference.nl.pairs());
-        self.pool.install(|| m.evaluate(q, &mut work))?;
-        let e = work.energies;
-        Ok((e.strain + e.hourglass + e.gravity + e.contact, work.grad))
-    }
-
-    /// Diagnostics of the current state (the last entry of the history).
-    pub fn measure(&self) -> ElasticDiagnostics {
-        let sys = &self.system;
-        let residual = sys.residual_stats(&self.state.active);
-        let newton = self.history.last().map_or(0, |d| d.newton_iterations);
-        sys.diagnose(
-            &self.state,
-            residual,
-            StepCounts {
-                newton,
-                ..Default::default()
-            },
-        )
-    }
-    /// Deformation gradients at the current positions.
-    pub fn deformation_gradients(&self) -> Vec<Mat<D>> {
-        self.system.current.work.part.iter().map(|w| w.f).collect()
-    }
-    /// `J_i = det F_i`.
-    pub fn jacobians(&self) -> Vec<f64> {
-        self.system
-            .current
-            .work
-            .part
-            .iter()
-            .map(|w| material::det(&w.f))
-            .collect()
-    }
-    /// Energies at the current positions.
-    pub fn energies(&self) -> Energies {
-        self.system.current.work.energies
-    }
-    pub fn positions(&self) -> &[Vector<D>] {
-        &self.state.q
-    }
-    /// Velocities `p/m` (prescribed particles: their prescribed velocity).
-    pub fn velocities(&self) -> Vec<Vector<D>> {
-        self.state
-            .p
-            .iter()
-            .zip(&self.system.model.mass)
-            .map(|(p, m)| p / *m)
-            .collect()
-    }
-    /// Advance `n` steps.
-    pub fn run(&mut self, n: u64) -> Result<()> {
-        self.advance(n)
-    }
-    pub fn masses(&self) -> &[f64] {
-        &self.system.model.mass
-    }
-    pub fn volumes(&self) -> &[f64] {
-        &self.system.model.volume
-    }
-    pub fn bodies(&self) -> &[u32] {
-        &self.system.model.body
-    }
-    pub fn prescribed(&self) -> Vec<bool> {
-        self.system.model.free.iter().map(|f| !f).collect()
-    }
-    pub fn n_particles(&self) -> usize {
-        self.state.q.len()
-    }
-    pub fn config(&self) -> &ElasticConfig<D> {
-        &self.system.config
-    }
-    pub fn material(&self) -> &Material {
-        &self.system.model.material
-    }
-    pub fn kernel(&self) -> &Kernel<D> {
-        &self.system.kernel
-    }
-    /// Whether a constraint solver exists (incompressible material only).
-    pub fn has_constraints(&self) -> bool {
-        self.system.pattern.is_some()
-    }
-    /// Reference neighbour pairs (self included).
-    pub fn reference_pairs(&self) -> usize {
-        self.system.model.reference.nl.pairs()
-    }
-    /// Per-phase timers.
-    pub fn phase_timers(&self) -> &PhaseTimers {
-        self.timers()
     }
 }

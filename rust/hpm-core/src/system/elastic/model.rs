@@ -4,13 +4,22 @@
 
 use super::body::Reference;
 use super::material::{self, Mat, Material};
-use super::{Energies, Wall};
+use super::physics::Wall;
 use crate::domain::Domain;
 use crate::error::{invalid, HpmError, Result};
 use crate::geometry::neighbors::{CellScratch, NeighborList};
 use crate::linalg::SymmetricMatrix;
-use crate::Vector;
+use crate::math::Vector;
 use rayon::prelude::*;
+
+/// Energies of the potential part at one configuration.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Energies {
+    pub strain: f64,
+    pub hourglass: f64,
+    pub gravity: f64,
+    pub contact: f64,
+}
 
 /// Immutable model data.
 pub(crate) struct Model<const D: usize> {

@@ -1,8 +1,8 @@
 //! The fluid system: the discrete Lagrangian of [`model`] with its Verlet-skin neighbour
 //! lists and its evaluations at the two configurations of a stage.
 
-pub mod config;
 pub mod model;
+pub mod physics;
 pub mod pressure;
 
 pub use model::*;
@@ -12,8 +12,8 @@ use crate::diagnostics::StepDiagnostics;
 use crate::error::{invalid, Result};
 use crate::geometry::neighbors::{CellScratch, NeighborList};
 use crate::linalg::SymmetricMatrix;
+use crate::math::Vector;
 use crate::state::State;
-use crate::Vector;
 use rayon::prelude::*;
 
 /// The fluid Lagrangian with gravity, planar walls, fixed wall particles and the optional
@@ -33,15 +33,12 @@ pub struct FluidSystem<const D: usize> {
     rebuilds: u64,
     rho: Vec<f64>,
     v_min: f64,
-    /// The scene's parameters (set by the front, for its fingerprint and accessors).
-    pub config: config::Config<D>,
-    /// Internal index → user index.
-    pub order: Vec<usize>,
 }
 
 impl<const D: usize> FluidSystem<D> {
     /// The system at positions `q` (all particles, walls after the fluid), with its first
-    /// neighbour lists; refuses coincident particles.
+    /// neighbour lists; refuses coincident particles (named by `order`, internal index →
+    /// the caller's).
     pub fn new(
         model: FluidModel<D>,
         gravity: Vector<D>,
@@ -66,8 +63,6 @@ impl<const D: usize> FluidSystem<D> {
             rebuilds: 0,
             rho: Vec::new(),
             v_min,
-            config: config::Config::new(1.0, 1.0),
-            order: order.to_vec(),
         };
         sys.rebuild_lists(q)?;
         // Coincident particles make ρ's gradient undefined: reject them.

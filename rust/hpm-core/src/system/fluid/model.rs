@@ -16,7 +16,7 @@ use crate::geometry::neighbors::NeighborList;
 use crate::kernel::Kernel;
 use crate::linalg::SymmetricMatrix;
 
-use crate::Vector;
+use crate::math::Vector;
 use rayon::prelude::*;
 
 /// Per-slot and per-particle quantities at one configuration `q`.

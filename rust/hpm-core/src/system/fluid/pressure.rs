@@ -23,8 +23,8 @@
 use super::{FluidModel, FluidSystem};
 use crate::error::Result;
 use crate::geometry::neighbors::NeighborList;
+use crate::math::Vector;
 use crate::system::ConstrainedSystem;
-use crate::Vector;
 use rayon::prelude::*;
 
 impl<const D: usize> FluidModel<D> {

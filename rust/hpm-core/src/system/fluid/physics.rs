@@ -1,10 +1,9 @@
-//! The fluid's parameters: its physics (what changes the Lagrangian), the solver options,
-//! the skin of the neighbour lists and the threads.
+//! The fluid's physics: what changes its discrete Lagrangian (the run's step, solver and
+//! threads are the front's, [`crate::front::fluid::Config`]).
 
 use crate::error::{invalid, Result};
-use crate::integrate::SolverOptions;
 use crate::kernel::KernelKind;
-use crate::Vector;
+use crate::math::Vector;
 
 /// How the free surface is treated.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -59,7 +58,7 @@ pub struct FluidPhysics<const D: usize> {
     /// Rest density for the unilateral mode (default: the largest initial fluid density).
     pub rest_density: Option<f64>,
     /// Radius of the core repulsion in units of `spacing` (0: off), see
-    /// [`crate::fluid::CoreRepulsion`].
+    /// [`crate::system::fluid::CoreRepulsion`].
     pub core_radius: f64,
     /// Pressure scale of the core repulsion (Pa in SI units; 0: off).
     pub core_pressure: f64,
@@ -84,7 +83,7 @@ impl<const D: usize> FluidPhysics<D> {
         }
     }
 
-    fn validate(&self) -> Result<()> {
+    pub fn validate(&self) -> Result<()> {
         if !(self.spacing.is_finite() && self.spacing > 0.0) {
             return invalid(format!(
                 "spacing must be positive and finite, got {}",
@@ -122,52 +121,6 @@ impl<const D: usize> FluidPhysics<D> {
             if !(r.is_finite() && r > 0.0) {
                 return invalid(format!("rest density must be positive, got {r}"));
             }
-        }
-        Ok(())
-    }
-}
-
-/// Parameters of a fluid simulation: the physics, the solver, the execution.
-#[derive(Clone, Debug)]
-pub struct Config<const D: usize> {
-    /// Time step.
-    pub dt: f64,
-    pub physics: FluidPhysics<D>,
-    pub solver: SolverOptions,
-    /// Verlet skin of the neighbour lists as a fraction of the support radius (a cost:
-    /// the lists hold every pair that can enter the support before they are rebuilt).
-    pub skin: f64,
-    /// Worker threads (0: all cores). Results do not depend on it.
-    pub threads: usize,
-}
-
-impl<const D: usize> Config<D> {
-    /// Defaults for a given spacing and time step.
-    pub fn new(spacing: f64, dt: f64) -> Self {
-        Self {
-            dt,
-            physics: FluidPhysics::new(spacing),
-            solver: SolverOptions::default(),
-            skin: 0.3,
-            threads: 0,
-        }
-    }
-
-    pub(crate) fn validate(&self) -> Result<()> {
-        if !(self.dt.is_finite() && self.dt > 0.0) {
-            return invalid(format!(
-                "time step dt must be positive and finite, got {}",
-                self.dt
-            ));
-        }
-        self.physics.validate()?;
-        self.solver.validate()?;
-        // A step must be able to move particles within the skin: it cannot be zero.
-        if !(self.skin.is_finite() && (0.02..=2.0).contains(&self.skin)) {
-            return invalid(format!(
-                "skin must lie in [0.02, 2] support radii, got {}",
-                self.skin
-            ));
         }
         Ok(())
     }

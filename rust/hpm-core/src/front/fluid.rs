@@ -2,24 +2,72 @@
 //! the user's order, with the scene's parameters in one [`Config`].
 //!
 //! Particles are reordered internally (fluid first, then walls; stable within each kind);
-//! [`Simulation::order`] maps internal to user indices.
+//! [`Simulation::order`] maps internal to user indices. The front keeps the parameters
+//! and that order; the system keeps neither.
 
 use crate::domain::Domain;
 use crate::error::{invalid, Result};
 use crate::geometry::neighbors::NeighborList;
-use crate::integrate::{thread_pool, Engine};
+use crate::integrate::checkpoint::{fnv1a, Checkpoint, CHECKPOINT_FORMAT};
+use crate::integrate::engine::{thread_pool, Engine};
+use crate::integrate::options::SolverOptions;
 use crate::kernel::Kernel;
 use crate::linalg::SymmetricMatrix;
+use crate::math::Vector;
+use crate::system::fluid::physics::{FluidPhysics, FreeSurface};
 use crate::system::fluid::{
     assemble_newton_matrix, newton_pattern, CoreRepulsion, FluidModel, FluidSystem, PlanarWall,
 };
 use crate::system::ConstrainedSystem;
-use crate::Vector;
 use rayon::prelude::*;
+use std::ops::{Deref, DerefMut};
 use std::sync::Arc;
 
-pub use crate::integrate::{fnv1a, Checkpoint, FactorCheckpoint, Integrator, CHECKPOINT_FORMAT};
-pub use crate::system::fluid::config::{Config, FluidPhysics, FreeSurface};
+/// Parameters of a fluid simulation: the physics, the solver, the execution.
+#[derive(Clone, Debug)]
+pub struct Config<const D: usize> {
+    /// Time step.
+    pub dt: f64,
+    pub physics: FluidPhysics<D>,
+    pub solver: SolverOptions,
+    /// Verlet skin of the neighbour lists as a fraction of the support radius (a cost:
+    /// the lists hold every pair that can enter the support before they are rebuilt).
+    pub skin: f64,
+    /// Worker threads (0: all cores). Results do not depend on it.
+    pub threads: usize,
+}
+
+impl<const D: usize> Config<D> {
+    /// Defaults for a given spacing and time step.
+    pub fn new(spacing: f64, dt: f64) -> Self {
+        Self {
+            dt,
+            physics: FluidPhysics::new(spacing),
+            solver: SolverOptions::default(),
+            skin: 0.3,
+            threads: 0,
+        }
+    }
+
+    pub fn validate(&self) -> Result<()> {
+        if !(self.dt.is_finite() && self.dt > 0.0) {
+            return invalid(format!(
+                "time step dt must be positive and finite, got {}",
+                self.dt
+            ));
+        }
+        self.physics.validate()?;
+        self.solver.validate()?;
+        // A step must be able to move particles within the skin: it cannot be zero.
+        if !(self.skin.is_finite() && (0.02..=2.0).contains(&self.skin)) {
+            return invalid(format!(
+                "skin must lie in [0.02, 2] support radii, got {}",
+                self.skin
+            ));
+        }
+        Ok(())
+    }
+}
 
 /// Particle kinds.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -39,8 +87,27 @@ pub struct ParticleInput<const D: usize> {
     pub volumes: Option<Vec<f64>>,
 }
 
-/// A fluid simulation.
-pub type Simulation<const D: usize> = Engine<FluidSystem<D>, D>;
+/// A fluid simulation: the engine of a [`FluidSystem`] (every engine method applies, by
+/// `Deref`), with the scene's parameters and the user's particle order.
+pub struct Simulation<const D: usize> {
+    engine: Engine<FluidSystem<D>, D>,
+    config: Config<D>,
+    /// Internal index → user index.
+    order: Vec<usize>,
+}
+
+impl<const D: usize> Deref for Simulation<D> {
+    type Target = Engine<FluidSystem<D>, D>;
+    fn deref(&self) -> &Self::Target {
+        &self.engine
+    }
+}
+
+impl<const D: usize> DerefMut for Simulation<D> {
+    fn deref_mut(&mut self) -> &mut Self::Target {
+        &mut self.engine
+    }
+}
 
 fn check_finite<const D: usize>(v: &[Vector<D>], what: &str, order: &[usize]) -> Result<()> {
     for (i, x) in v.iter().enumerate() {
@@ -51,7 +118,7 @@ fn check_finite<const D: usize>(v: &[Vector<D>], what: &str, order: &[usize]) ->
     Ok(())
 }
 
-impl<const D: usize> Engine<FluidSystem<D>, D> {
+impl<const D: usize> Simulation<D> {
     /// Builds a simulation, validating every input.
     pub fn new(input: ParticleInput<D>, domain: Domain<D>, config: Config<D>) -> Result<Self> {
         Self::with_planar_walls(input, domain, config, Vec::new())
@@ -201,10 +268,25 @@ impl<const D: usize> Engine<FluidSystem<D>, D> {
                     smooth: config.physics.core_smooth,
                 }),
         };
-        let (system, active) = pool.install(|| Self::fluid_system(model, &config, &q, order))?;
+        let (system, active) = pool.install(|| Self::fluid_system(model, &config, &q, &order))?;
         let options = config.solver.clone();
-        let dt = config.dt;
-        Engine::build(system, q, p, active, options, dt, pool)
+        let engine = Engine::build(system, q, p, active, options, config.dt, pool)?;
+        Ok(Self {
+            engine,
+            config,
+            order,
+        })
+    }
+
+    /// The engine, e.g. to put the system into a [`crate::system::sum::Sum`] with another.
+    pub fn into_engine(self) -> Engine<FluidSystem<D>, D> {
+        self.engine
+    }
+    pub fn engine(&self) -> &Engine<FluidSystem<D>, D> {
+        &self.engine
+    }
+    pub fn engine_mut(&mut self) -> &mut Engine<FluidSystem<D>, D> {
+        &mut self.engine
     }
 
     /// The system at `q` with its reference densities and initial active set.
@@ -212,7 +294,7 @@ impl<const D: usize> Engine<FluidSystem<D>, D> {
         model: FluidModel<D>,
         config: &Config<D>,
         q: &[Vector<D>],
-        order: Vec<usize>,
+        order: &[usize],
     ) -> Result<(FluidSystem<D>, Vec<bool>)> {
         let unilateral = config.physics.free_surface.is_unilateral();
         let mut sys = FluidSystem::new(
@@ -222,7 +304,7 @@ impl<const D: usize> Engine<FluidSystem<D>, D> {
             unilateral,
             config.physics.spacing,
             q,
-            &order,
+            order,
         )?;
         let nm = sys.model.n_mobile;
         sys.model.rho0 = vec![1.0; nm];
@@ -249,12 +331,10 @@ impl<const D: usize> Engine<FluidSystem<D>, D> {
                 }
                 sys.model.rho0 = vec![rest; nm];
                 for (a, &r) in active.iter_mut().zip(&rho) {
-                    *a = r >= rest * (1.0 - config.solver.tolerance);
+                    *a = r >= rest * (1.0 - config.solver.step.tolerance);
                 }
             }
         }
-        sys.config = config.clone();
-        sys.order = order;
         Ok((sys, active))
     }
 
@@ -264,9 +344,8 @@ impl<const D: usize> Engine<FluidSystem<D>, D> {
     /// masses, volumes, rest densities, walls, box): restoring a checkpoint into a
     /// simulation with another fingerprint is refused.
     pub fn fingerprint(&self) -> u64 {
-        let sys = &self.system;
-        let c = &sys.config;
-        let m = &sys.model;
+        let c = &self.config;
+        let m = &self.system.model;
         // Everything but the thread count, with the checkpoint format: a checkpoint of
         // another format is refused before its fingerprint is compared.
         let text = format!(
@@ -301,8 +380,7 @@ impl<const D: usize> Engine<FluidSystem<D>, D> {
         if c.format != CHECKPOINT_FORMAT {
             return invalid(format!(
                 "the checkpoint has format {} and this build reads format {CHECKPOINT_FORMAT} \
-                 (checkpoints written before hpm_rs put the core under one integrator are not \
-                 readable: rerun them)",
+                 (checkpoints of another format are not readable: rerun them)",
                 c.format
             ));
         }
@@ -326,7 +404,7 @@ impl<const D: usize> Engine<FluidSystem<D>, D> {
     // ---- accessors -------------------------------------------------------------------
 
     pub fn config(&self) -> &Config<D> {
-        &self.system.config
+        &self.config
     }
     pub fn n_particles(&self) -> usize {
         self.state.q.len()
@@ -354,7 +432,7 @@ impl<const D: usize> Engine<FluidSystem<D>, D> {
     }
     /// Internal index → user index.
     pub fn order(&self) -> &[usize] {
-        &self.system.order
+        &self.order
     }
     /// Positions in internal order (fluid first).
     pub fn positions_internal(&self) -> &[Vector<D>] {
@@ -375,7 +453,7 @@ impl<const D: usize> Engine<FluidSystem<D>, D> {
     /// Shepard-normalised average of [`Self::pressure_internal`] over the fluid neighbours
     /// within the support at the current positions, for viewing: the dynamics uses the raw
     /// multipliers, whose force-free checkerboard component it damps (see
-    /// [`crate::fluid::pressure`]). Independent of the thread count.
+    /// [`crate::system::fluid::pressure`]). Independent of the thread count.
     pub fn pressure_smoothed_internal(&self) -> Result<Vec<f64>> {
         let mut out = vec![0.0; self.system.model.n_mobile];
         let (sys, q, lambda) = (&self.system, &self.state.q, &self.state.pressure);
@@ -400,7 +478,7 @@ impl<const D: usize> Engine<FluidSystem<D>, D> {
     /// `wall` for walls.
     pub fn gather_user<T: Copy>(&self, fluid: &[T], wall: T) -> Vec<T> {
         let mut out = vec![wall; self.state.q.len()];
-        for (k, &u) in self.system.order.iter().enumerate() {
+        for (k, &u) in self.order.iter().enumerate() {
             if k < self.system.model.n_mobile {
                 out[u] = fluid[k];
             }
@@ -411,7 +489,7 @@ impl<const D: usize> Engine<FluidSystem<D>, D> {
     /// Positions in the user's order.
     pub fn positions(&self) -> Vec<Vector<D>> {
         let mut out = vec![Vector::<D>::zeros(); self.state.q.len()];
-        for (k, &u) in self.system.order.iter().enumerate() {
+        for (k, &u) in self.order.iter().enumerate() {
             out[u] = self.state.q[k];
         }
         out
