@@ -244,9 +244,9 @@ fn errors(integrator: Integrator, dt: f64) -> [f64; 3] {
 fn rattle_is_second_order() {
     let e = errors(Integrator::Rattle, 4e-3);
     let (r1, r2) = (e[0] / e[1], e[1] / e[2]);
-    // Measured: errors 1.1e-3, 2.8e-4, 7.0e-5 m; ratios 3.99 and 4.00.
+    // Measured: errors 3.0e-5, 7.5e-6, 1.9e-6 m; ratios 4.00006 and 4.00001.
     assert!(
-        (3.6..4.4).contains(&r1) && (3.6..4.4).contains(&r2),
+        (3.9..4.1).contains(&r1) && (3.9..4.1).contains(&r2),
         "{e:?}"
     );
 }
@@ -255,9 +255,9 @@ fn rattle_is_second_order() {
 fn yoshida4_is_fourth_order() {
     let e = errors(Integrator::Yoshida4, 8e-3);
     let (r1, r2) = (e[0] / e[1], e[1] / e[2]);
-    // Measured: ratios 15.6 and 15.9.
+    // Measured: errors 4.4e-7, 2.8e-8, 1.7e-9 m; ratios 16.05 and 16.01.
     assert!(
-        (13.0..19.0).contains(&r1) && (13.0..19.0).contains(&r2),
+        (15.0..17.0).contains(&r1) && (15.0..17.0).contains(&r2),
         "{e:?}"
     );
 }
@@ -275,14 +275,16 @@ fn the_energy_stays_bounded_and_the_constraints_hold() {
         s.iter().map(|d| (d.energy - e0).abs()).fold(0.0, f64::max) / scale
     };
     let (first, last) = (dev(&h[..2000]), dev(&h[h.len() - 2000..]));
-    // Measured: 4.6e-4 over the first 4 s and 4.5e-4 over the last 4 of 40 s: bounded,
-    // no drift (a first-order method would grow linearly).
-    assert!(first < 1.5e-3 && last < 1.5e-3, "{first:.2e} {last:.2e}");
-    assert!(last < 3.0 * first, "drift: {first:.2e} then {last:.2e}");
+    // Measured: 3.4e-4 over the first 4 s and 7.0e-4 over the last 4 of 40 s of this
+    // chaotic triple pendulum: bounded (an error that drifts linearly would be ten times
+    // the first window's by then).
+    assert!(first < 1e-3 && last < 2e-3, "{first:.2e} {last:.2e}");
+    assert!(last < 4.0 * first, "drift: {first:.2e} then {last:.2e}");
     for d in h {
-        // The residual at the Newton tolerance; the velocities tangent (measured ≤ 1e-12).
+        // The residual within the Newton tolerance 1e-14 (its criterion; measured at most
+        // 1.0e-14); the velocities tangent (measured at most 8.9e-16 m²/s).
         assert!(d.residual <= 1e-14, "residual {:.2e}", d.residual);
-        assert!(d.tangency < 1e-10, "G v = {:.2e}", d.tangency);
+        assert!(d.tangency < 3e-15, "G v = {:.2e}", d.tangency);
     }
 }
 
@@ -296,8 +298,9 @@ fn the_scheme_is_reversible() {
         sim.reverse_momenta();
         sim.advance(200).unwrap();
         let back = distance(&sim.state().q, &q0);
-        // Measured: 3e-13 m (rattle), 1e-12 m (yoshida4) back after 200 steps each way.
-        assert!(back < 1e-10, "{integrator:?}: {back:.2e} m");
+        // Measured: 2.4e-15 m (rattle), 1.4e-16 m (yoshida4) from the start after 200
+        // steps each way.
+        assert!(back < 1e-14, "{integrator:?}: {back:.2e} m");
     }
 }
 
@@ -331,6 +334,6 @@ fn a_failed_step_leaves_the_last_good_state() {
         assert_eq!(sim.state(), &start, "{integrator:?}");
         assert_eq!(sim.history().len(), 1);
         assert_eq!(before.q, start.q);
-        assert!(steps == 51);
+        assert_eq!(steps, 51);
     }
 }

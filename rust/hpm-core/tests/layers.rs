@@ -156,7 +156,19 @@ fn read_crate() -> Crate {
     for (module, file) in &files {
         let text = std::fs::read_to_string(file).unwrap();
         let mut to = BTreeSet::new();
-        for p in paths(&code_lines(&text), module) {
+        // An inline test module (`mod tests { … }`, at the end of a file by convention) is
+        // a child module: its `super` is the file's module.
+        let code = code_lines(&text);
+        let split = code
+            .iter()
+            .position(|l| l.trim_start().starts_with("mod tests {"))
+            .unwrap_or(code.len());
+        let mut inner = module.clone();
+        inner.push("tests".into());
+        let found = paths(&code[..split], module)
+            .into_iter()
+            .chain(paths(&code[split..], &inner));
+        for p in found {
             // The deepest prefix that is a file of the crate.
             let target = (0..=p.len())
                 .rev()

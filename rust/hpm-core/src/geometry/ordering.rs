@@ -137,7 +137,7 @@ impl<const D: usize> Dissection<'_, D> {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
     /// 5-point Laplacian pattern on an `m × m` grid (lower triangle with diagonal).
@@ -183,7 +183,7 @@ mod tests {
 
     /// Pattern of all pairs within `reach` on an `m × m` grid: the shape of the Newton
     /// matrix, whose entries couple particles up to two supports apart.
-    fn wide_grid(m: usize, reach: f64) -> (Vec<usize>, Vec<usize>, Vec<Vector<2>>) {
+    pub(crate) fn wide_grid(m: usize, reach: f64) -> (Vec<usize>, Vec<usize>, Vec<Vector<2>>) {
         let pts: Vec<Vector<2>> = (0..m * m)
             .map(|c| Vector::<2>::new((c % m) as f64, (c / m) as f64))
             .collect();
@@ -354,58 +354,5 @@ mod tests {
                 );
             }
         }
-    }
-
-    fn laplacian_like(col_ptr: &[usize], row_idx: &[usize]) -> crate::linalg::SymmetricMatrix {
-        let n = col_ptr.len() - 1;
-        // Diagonally dominant: the diagonal is one more than the row's off-diagonal count.
-        let mut degree = vec![1.0; n];
-        for c in 0..n {
-            for &r in &row_idx[col_ptr[c] + 1..col_ptr[c + 1]] {
-                degree[r] += 1.0;
-                degree[c] += 1.0;
-            }
-        }
-        let mut values = vec![-1.0; row_idx.len()];
-        for c in 0..n {
-            values[col_ptr[c]] = degree[c];
-        }
-        crate::linalg::SymmetricMatrix {
-            n,
-            col_ptr: col_ptr.to_vec(),
-            row_idx: row_idx.to_vec(),
-            values,
-            diag: col_ptr[..n].to_vec(),
-        }
-    }
-
-    #[test]
-    fn nested_dissection_beats_amd_and_the_band_on_a_wide_stencil() {
-        use crate::linalg::Cholesky;
-        use faer::Par;
-        let m = 120;
-        let n = m * m;
-        let (col_ptr, row_idx, pts) = wide_grid(m, 5.0);
-        let a = laplacian_like(&col_ptr, &row_idx);
-        let natural: Vec<usize> = (0..n).collect();
-        let nd = nested_dissection(n, &col_ptr, &row_idx, &pts, DEFAULT_LEAF);
-        let banded = Cholesky::analyse(&a, Par::Seq, Some(&natural)).unwrap();
-        let amd = Cholesky::analyse(&a, Par::Seq, None).unwrap();
-        let mut dissected = Cholesky::analyse(&a, Par::Seq, Some(&nd)).unwrap();
-        eprintln!(
-            "factor nnz: nd {} amd {} banded {}",
-            dissected.factor_nnz(),
-            amd.factor_nnz(),
-            banded.factor_nnz()
-        );
-        assert!(dissected.factor_nnz() < amd.factor_nnz());
-        assert!(dissected.factor_nnz() < banded.factor_nnz());
-        // And it factors and solves.
-        dissected.factor(&a).unwrap();
-        let ones = vec![1.0; n];
-        let mut x = vec![0.0; n];
-        a.mul(&ones, &mut x);
-        dissected.solve_in_place(&mut x);
-        assert!(x.iter().all(|v| (v - 1.0).abs() < 1e-10));
     }
 }

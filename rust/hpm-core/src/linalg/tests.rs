@@ -136,3 +136,60 @@ fn cholesky_reports_indefinite_matrix() {
     let mut chol = Cholesky::analyse(&a, Par::Seq, None).unwrap();
     assert!(chol.factor(&a).is_err());
 }
+
+fn laplacian_like(col_ptr: &[usize], row_idx: &[usize]) -> SymmetricMatrix {
+    let n = col_ptr.len() - 1;
+    // Diagonally dominant: the diagonal is one more than the row's off-diagonal count.
+    let mut degree = vec![1.0; n];
+    for c in 0..n {
+        for &r in &row_idx[col_ptr[c] + 1..col_ptr[c + 1]] {
+            degree[r] += 1.0;
+            degree[c] += 1.0;
+        }
+    }
+    let mut values = vec![-1.0; row_idx.len()];
+    for c in 0..n {
+        values[col_ptr[c]] = degree[c];
+    }
+    SymmetricMatrix {
+        n,
+        col_ptr: col_ptr.to_vec(),
+        row_idx: row_idx.to_vec(),
+        values,
+        diag: col_ptr[..n].to_vec(),
+    }
+}
+
+#[test]
+fn nested_dissection_beats_amd_and_the_band_on_a_wide_stencil() {
+    let m = 120;
+    let n = m * m;
+    let (col_ptr, row_idx, pts) = crate::geometry::ordering::tests::wide_grid(m, 5.0);
+    let a = laplacian_like(&col_ptr, &row_idx);
+    let natural: Vec<usize> = (0..n).collect();
+    let nd = crate::geometry::ordering::nested_dissection(
+        n,
+        &col_ptr,
+        &row_idx,
+        &pts,
+        crate::geometry::ordering::DEFAULT_LEAF,
+    );
+    let banded = Cholesky::analyse(&a, Par::Seq, Some(&natural)).unwrap();
+    let amd = Cholesky::analyse(&a, Par::Seq, None).unwrap();
+    let mut dissected = Cholesky::analyse(&a, Par::Seq, Some(&nd)).unwrap();
+    eprintln!(
+        "factor nnz: nd {} amd {} banded {}",
+        dissected.factor_nnz(),
+        amd.factor_nnz(),
+        banded.factor_nnz()
+    );
+    assert!(dissected.factor_nnz() < amd.factor_nnz());
+    assert!(dissected.factor_nnz() < banded.factor_nnz());
+    // And it factors and solves.
+    dissected.factor(&a).unwrap();
+    let ones = vec![1.0; n];
+    let mut x = vec![0.0; n];
+    a.mul(&ones, &mut x);
+    dissected.solve_in_place(&mut x);
+    assert!(x.iter().all(|v| (v - 1.0).abs() < 1e-10));
+}
