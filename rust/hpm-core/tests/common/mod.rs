@@ -3,6 +3,8 @@
 // Each test file uses some of them.
 #![allow(dead_code)]
 
+pub mod elastic;
+
 use hpm_core::scenes::StandingWave;
 use hpm_core::{Config, Domain, Kind, ParticleInput, Simulation, Vector};
 
