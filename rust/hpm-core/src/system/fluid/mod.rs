@@ -2,10 +2,12 @@
 //! lists and its evaluations at the two configurations of a stage.
 
 pub mod model;
+pub mod newton;
 pub mod physics;
 pub mod pressure;
 
 pub use model::*;
+pub use newton::*;
 
 use super::{At, ConstrainedSystem, StepCounts};
 use crate::diagnostics::StepDiagnostics;
