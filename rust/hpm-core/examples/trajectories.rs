@@ -8,7 +8,9 @@
 //! - `plate`: a compressible neo-Hookean cantilever (L 0.2 m, H 0.02 m, dx 2 mm, clamped
 //!   over x < 0) in its first bending mode, 1 s;
 //! - `block`: an incompressible neo-Hookean block set stretching (a divergence-free
-//!   velocity), 400 steps.
+//!   velocity), 400 steps;
+//! - `coupled`: a sum of systems in one engine (a spinning fluid drop and a spinning
+//!   incompressible rubber square, one Newton matrix), 400 steps.
 //!
 //! Each run writes `NAME.bin` (positions then momenta as little-endian f64) and prints
 //! its steps per second; `compare` mode prints the largest differences between two folders:
@@ -167,6 +169,76 @@ fn block(dir: &str, threads: usize) -> Res<()> {
     elastic(dir, "block", threads, input, material, dx, dt, 400)
 }
 
+fn square_input(dx: f64) -> BodyInput<2> {
+    let mut positions = Vec::new();
+    for j in 0..6 {
+        for i in 0..6 {
+            positions.push(Vector::<2>::new(1.0 + i as f64 * dx, j as f64 * dx));
+        }
+    }
+    let n = positions.len();
+    BodyInput {
+        velocities: positions
+            .iter()
+            .map(|x| Vector::<2>::new(-20.0 * (x[1] - 0.025), 20.0 * (x[0] - 1.025)))
+            .collect(),
+        masses: vec![1000.0 * dx * dx; n],
+        body: vec![0; n],
+        prescribed: vec![false; n],
+        positions,
+    }
+}
+
+fn drop_input(radius_cells: i32, dx: f64) -> hpm_core::ParticleInput<2> {
+    let mut positions = Vec::new();
+    let mut velocities = Vec::new();
+    for i in -radius_cells..=radius_cells {
+        for j in -radius_cells..=radius_cells {
+            let q = Vector::<2>::new(i as f64 * dx, j as f64 * dx);
+            if q.norm() <= radius_cells as f64 * dx {
+                positions.push(q);
+                velocities.push(Vector::<2>::new(0.3 - 2.0 * q[1], 0.1 + 2.0 * q[0]));
+            }
+        }
+    }
+    let n = positions.len();
+    hpm_core::ParticleInput {
+        positions,
+        velocities,
+        masses: vec![1000.0 * dx * dx; n],
+        kinds: vec![Kind::Fluid; n],
+        volumes: None,
+    }
+}
+
+fn coupled(dir: &str, threads: usize) -> Res<()> {
+    use hpm_core::system::sum::Sum;
+    use hpm_core::system::ConstrainedSystem;
+    let dt = 2e-5;
+    let mut cfg = Config::<2>::new(0.01, dt);
+    cfg.threads = threads;
+    let fluid = Simulation::new(drop_input(5, 0.01), hpm_core::Domain::open(), cfg)?;
+    let mut ecfg = ElasticConfig::<2>::new(0.01, dt);
+    ecfg.threads = threads;
+    let material = Material::new(MaterialKind::IncompressibleNeoHookean, 1000.0, 2.0e6, 0.5)?;
+    let solid = ElasticSimulation::new(square_input(0.01), material, ecfg)?;
+    let (fs, f_state, options, _, pool) = fluid.into_engine().into_parts();
+    let (es, e_state, ..) = solid.into_engine().into_parts();
+    let q = Sum::join_positions(&fs, &es, &f_state.q, &e_state.q);
+    let fixed = f_state.q.len() - fs.n_mobile();
+    let p = [f_state.p, e_state.p].concat();
+    let active = [f_state.active, e_state.active].concat();
+    let sum = Sum::new(fs, es, fixed, 0, &q)?;
+    let mut sim = hpm_core::Engine::build(sum, q, p, active, options, dt, pool)?;
+    let t0 = Instant::now();
+    sim.advance(400)?;
+    let secs = t0.elapsed().as_secs_f64();
+    println!("coupled: 400 steps in {secs:.2} s");
+    let s = sim.state();
+    let np = s.p.len();
+    write(dir, "coupled", 0.01, &s.q[..np], &s.p)
+}
+
 fn read(path: &str) -> Res<(f64, Vec<f64>)> {
     let b = std::fs::read(path)?;
     let f = |i: usize| f64::from_le_bytes(b[8 * i..8 * i + 8].try_into().unwrap());
@@ -175,7 +247,7 @@ fn read(path: &str) -> Res<(f64, Vec<f64>)> {
 }
 
 fn compare(a: &str, b: &str) -> Res<()> {
-    for name in ["wave", "plate", "block"] {
+    for name in ["wave", "plate", "block", "coupled"] {
         let (Ok((dx, x)), Ok((_, y))) = (
             read(&format!("{a}/{name}.bin")),
             read(&format!("{b}/{name}.bin")),
@@ -219,6 +291,9 @@ fn main() -> Res<()> {
     }
     if only.is_empty() || only.contains("wave") {
         wave(dir, threads, steps)?;
+    }
+    if only.is_empty() || only.contains("coupled") {
+        coupled(dir, threads)?;
     }
     Ok(())
 }
