@@ -145,7 +145,8 @@ fn plate(dir: &str, threads: usize) -> Res<()> {
         positions: q,
     };
     let dt = 1e-5;
-    elastic(dir, "plate", threads, input, material, dx, dt, 100_000)
+    let steps = std::env::var("PLATE_STEPS").map_or(Ok(100_000), |s| s.parse())?;
+    elastic(dir, "plate", threads, input, material, dx, dt, steps)
 }
 
 fn block(dir: &str, threads: usize) -> Res<()> {
