@@ -6,6 +6,7 @@
 //! `qⁿ` instead.
 
 use super::active_set::{mask, Sweeps};
+use super::engine::Engine;
 use super::options::SolverOptions;
 use super::workspace::Workspace;
 use crate::constraint::ConstraintSolver;
@@ -124,5 +125,20 @@ impl<S: ConstrainedSystem<D>, const D: usize> Projection<'_, S, D> {
         std::mem::swap(&mut s.pressure_prev, &mut s.pressure);
         s.pressure.copy_from_slice(&w.mu);
         Ok(())
+    }
+}
+
+impl<S: ConstrainedSystem<D>, const D: usize> Engine<S, D> {
+    /// The projection of a stage of step `h` over the engine's parts.
+    pub(super) fn projection(&mut self, h: f64) -> Projection<'_, S, D> {
+        Projection {
+            sys: &self.system,
+            state: &mut self.state,
+            solver: &mut self.solver,
+            work: &mut self.work,
+            options: &self.options,
+            timers: &mut self.timers,
+            h,
+        }
     }
 }

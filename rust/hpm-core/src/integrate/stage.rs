@@ -16,7 +16,7 @@
 use super::engine::Engine;
 use super::factor_policy;
 use super::position::{NewtonCounts, PositionStage};
-use super::projection::{Projection, ProjectionCounts};
+use super::projection::ProjectionCounts;
 use crate::diagnostics::timed;
 use crate::error::{HpmError, Result};
 use crate::math::Vector;
@@ -236,17 +236,8 @@ impl<S: ConstrainedSystem<D>, const D: usize> Engine<S, D> {
         if self.system.n_constraints() == 0 {
             return Ok(None);
         }
-        Projection {
-            sys: &self.system,
-            state: &mut self.state,
-            solver: &mut self.solver,
-            work: &mut self.work,
-            options: &self.options,
-            timers: &mut self.timers,
-            h: self.stage_dt,
-        }
-        .at_new()
-        .map(Some)
+        let h = self.stage_dt;
+        self.projection(h).at_new().map(Some)
     }
 
     /// `p^{n+1} = p^{n+1/2} + h/2 F(q^{n+1})`, less `h/2 G(q^{n+1})ᵀ λ^{n+1}` when

@@ -6,7 +6,6 @@
 
 use super::engine::Engine;
 use super::factor_policy;
-use super::projection::Projection;
 use crate::error::Result;
 use crate::state::State;
 use crate::system::{At, ConstrainedSystem, StepCounts};
@@ -79,16 +78,7 @@ impl<S: ConstrainedSystem<D>, const D: usize> Engine<S, D> {
         pool.install(|| {
             self.resize_work();
             self.ensure_factor(At::Current)?;
-            Projection {
-                sys: &self.system,
-                state: &mut self.state,
-                solver: &mut self.solver,
-                work: &mut self.work,
-                options: &self.options,
-                timers: &mut self.timers,
-                h,
-            }
-            .deferred()
+            self.projection(h).deferred()
         })
     }
 
