@@ -239,9 +239,8 @@ def test_the_solve_options_reach_the_solver_and_keep_the_trajectory(
         diff = max(abs(a - b) for a, b in zip(runs["default"][1], runs[other][1], strict=True))
         assert diff < 1e-6 * 0.05, other
     for flag in ("--symbolic-reuse", "--refactor-newton"):
-        code = cli.main([*base, flag, "-1", "--out", str(tmp_path / "bad")])
-        assert code == 2
-        assert flag[2:].replace("-", "_") in capsys.readouterr().err
+        assert cli.main([*base, flag, "-1", "--out", str(tmp_path / "bad")]) == 2
+        assert flag in capsys.readouterr().err
 
 
 def test_the_skin_is_a_flag_whose_scene_default_fits_the_flow(
@@ -265,9 +264,8 @@ def test_the_skin_is_a_flag_whose_scene_default_fits_the_flow(
     dam = ["run", "dam-break", "--dx", "0.02", "--a", "0.2", "--t-end", "0.004", "--quiet"]
     assert cli.main([*dam, "--out", str(out)]) == 0
     assert json.loads((out / "summary.json").read_text())["info"]["skin"] == 0.3
-    code = cli.main([*base, "--skin", "0", "--out", str(tmp_path / "bad")])
-    assert code == 2
-    assert "skin" in capsys.readouterr().err
+    assert cli.main([*base, "--skin", "0", "--out", str(tmp_path / "bad")]) == 2
+    assert "--skin" in capsys.readouterr().err
 
 
 def test_invalid_input_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -12,7 +12,7 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent / "python" / "hpm_rs"
 
 LAYERS = [
-    {"_core", "util", "geometry"},
+    {"_core", "util", "geometry", "flags"},
     {"options", "solids", "analysis"},
     {"io"},
     {"scenes"},

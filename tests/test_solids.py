@@ -352,8 +352,8 @@ def test_the_elastic_scenes_take_the_fourth_order_integrator(tmp_path: Path) -> 
         errors[name] = summary["energy_error_max_rel"]
     # Measured: 9.1e-7 (Störmer–Verlet) and 3.6e-9 (Yoshida-4), a ratio of 0.004.
     assert errors["yoshida4"] < 0.01 * errors["rattle"]
-    with pytest.raises(SystemExit):
-        cli.main(["run", "spinning-plate", "--integrator", "euler", "--out", str(tmp_path / "x")])
+    bad = ["run", "spinning-plate", "--integrator", "euler", "--out", str(tmp_path / "x")]
+    assert cli.main(bad) == 2
 
 
 def test_incompressible_block_holds_its_volume_and_oscillates_back(tmp_path: Path) -> None:

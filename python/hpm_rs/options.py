@@ -25,6 +25,7 @@ from dataclasses import dataclass, field, fields
 from typing import Any, TypeVar
 
 from . import _core
+from .flags import NON_NEGATIVE, POSITIVE, THREADS, WHOLE, Number
 
 __all__ = [
     "DEFAULT_PRESET",
@@ -98,9 +99,20 @@ def _precision(defaults: Mapping[str, Any]) -> str:
     return "single-factor" if defaults["single_precision_factor"] else "single"
 
 
-def _opt(default: Any, help: str, *, choices: tuple[Any, ...] | None = None, **extra: Any) -> Any:
-    """A dataclass field with its command-line help and choices."""
-    return field(default=default, metadata={"help": help, "choices": choices, **extra})
+def _opt(
+    default: Any,
+    help: str,
+    *,
+    choices: tuple[Any, ...] | None = None,
+    check: Number | None = None,
+    **extra: Any,
+) -> Any:
+    """A dataclass field with its command-line help, and its choices or its valid range
+    (:class:`~hpm_rs.flags.Number`, which every numeric field declares: the flag's type,
+    and the check of the field however it is given)."""
+    return field(
+        default=default, metadata={"help": help, "choices": choices, "check": check, **extra}
+    )
 
 
 @dataclass(frozen=True)
@@ -109,11 +121,15 @@ class FluidOptions:
 
     free_surface: str = _opt("reference", "free-surface treatment", choices=FREE_SURFACES)
     kernel: str = _opt("wendland_c2", "smoothing kernel", choices=KERNELS)
-    support: float = _opt(2.5, "kernel support radius in spacings")
+    support: float = _opt(2.5, "kernel support radius in spacings", check=POSITIVE)
     core_radius: float = _opt(
-        0.0, "radius of the short-range repulsion against particle pairing, in spacings (0: off)"
+        0.0,
+        "radius of the short-range repulsion against particle pairing, in spacings (0: off)",
+        check=NON_NEGATIVE,
     )
-    core_pressure: float = _opt(0.0, "pressure scale of the short-range repulsion, Pa (0: off)")
+    core_pressure: float = _opt(
+        0.0, "pressure scale of the short-range repulsion, Pa (0: off)", check=NON_NEGATIVE
+    )
     core_shape: str = _opt(
         "cusp",
         "profile of the short-range repulsion: (1 − r/r_c)⁴, a cone at r = 0, or "
@@ -133,10 +149,11 @@ class FluidOptions:
         "RATTLE (2nd order) or its Yoshida triple-jump composition (4th order)",
         choices=("rattle", "yoshida4"),
     )
-    tolerance: float = _opt(_CORE["tolerance"], "Newton tolerance on max|g|/V")
+    tolerance: float = _opt(_CORE["tolerance"], "Newton tolerance on max|g|/V", check=POSITIVE)
     symbolic_reuse: int = _opt(
         _CORE["symbolic_reuse"],
         "neighbour-list rebuilds across which the Cholesky pattern and symbolic analysis are kept",
+        check=WHOLE,
     )
     solve_precision: str = _opt(
         _precision(_CORE),
@@ -149,6 +166,7 @@ class FluidOptions:
         _CORE["refactor_newton"],
         "keep the Cholesky factor until a step needs more Newton iterations than this "
         "(0: refactorise after every step)",
+        check=WHOLE,
     )
     projection: str = _opt(
         "deferred" if _CORE["defer_projection"] else "every-step",
@@ -161,19 +179,11 @@ class FluidOptions:
         0.3,
         "Verlet skin of the neighbour lists, in support radii; a step may move a particle "
         "at most half of it",
+        check=POSITIVE,
     )
 
     def __post_init__(self) -> None:
         _check(self)
-        for name in ("support", "tolerance", "skin"):
-            if not getattr(self, name) > 0.0:
-                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
-        for name in ("core_radius", "core_pressure"):
-            if not getattr(self, name) >= 0.0:
-                raise ValueError(f"{name} must be non-negative, got {getattr(self, name)}")
-        for name in ("symbolic_reuse", "refactor_newton"):
-            if getattr(self, name) < 0:
-                raise ValueError(f"{name} must be a non-negative whole number")
 
     def core_kwargs(self) -> dict[str, Any]:
         """Keyword arguments of :class:`hpm_rs.Simulation`."""
@@ -192,14 +202,20 @@ class FluidOptions:
 class RunOptions:
     """The run loop's options (``hpm-rs run``, resume, sweeps, scene files' ``[run]``)."""
 
-    dt: float | None = _opt(None, "time step, s", type=float)
-    t_end: float = _opt(1.0, "simulated time, s")
+    dt: float | None = _opt(None, "time step, s", check=POSITIVE)
+    t_end: float = _opt(1.0, "simulated time, s (0: the initial state only)", check=NON_NEGATIVE)
     output_every_s: float = _opt(
-        0.01, "sampling interval of the time series in simulated seconds", flag="--output-every-s"
+        0.01,
+        "sampling interval of the time series in simulated seconds",
+        flag="--output-every-s",
+        check=POSITIVE,
     )
-    threads: int = _opt(0, "worker threads, 0 = all")
+    threads: int = _opt(0, "worker threads, 0 = all", check=THREADS)
     checkpoint_every: int = _opt(
-        0, "also write checkpoint.npz every N steps (0: only when the run ends)", metavar="N"
+        0,
+        "also write checkpoint.npz every N steps (0: only when the run ends)",
+        metavar="N",
+        check=WHOLE,
     )
     frames_every: float = _opt(
         0.0,
@@ -207,12 +223,13 @@ class RunOptions:
         "0: none",
         flag="--output-every",
         metavar="S",
+        check=NON_NEGATIVE,
     )
     max_memory: float | None = _opt(
         None,
         "refuse a run whose estimated memory exceeds this many GiB (default: the memory available)",
-        type=float,
         metavar="GIB",
+        check=POSITIVE,
     )
     frame_formats: tuple[str, ...] = _opt(
         FRAME_FORMATS,
@@ -224,21 +241,7 @@ class RunOptions:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "frame_formats", tuple(parse_formats(self.frame_formats)))
-        _check(self)
-        if self.dt is not None and not self.dt > 0.0:
-            raise ValueError(f"--dt must be positive, got {self.dt}")
-        if not self.output_every_s > 0.0:
-            raise ValueError(f"--output-every-s must be positive, got {self.output_every_s}")
-        if not self.t_end >= 0.0:
-            raise ValueError(f"--t-end must be non-negative, got {self.t_end}")
-        if not self.frames_every >= 0.0:
-            raise ValueError(f"--output-every must be non-negative, got {self.frames_every}")
-        if self.checkpoint_every < 0:
-            raise ValueError("--checkpoint-every must be non-negative")
-        if self.max_memory is not None and not self.max_memory > 0.0:
-            raise ValueError(f"--max-memory must be positive, got {self.max_memory}")
-        if self.threads < 0:
-            raise ValueError(f"--threads must be 0 (all cores) or positive, got {self.threads}")
+        _check(self, by_flag=True)
 
 
 def parse_formats(text: str | tuple[str, ...] | list[str]) -> list[str]:
@@ -262,11 +265,13 @@ def parse_formats(text: str | tuple[str, ...] | list[str]) -> list[str]:
 T = TypeVar("T", FluidOptions, RunOptions)
 
 
-def _check(options: Any) -> None:
-    """Types and choices of every field (a scene file or a checkpoint may hold anything)."""
+def _check(options: Any, *, by_flag: bool = False) -> None:
+    """Types, choices and ranges of every field (a scene file or a checkpoint may hold
+    anything); an error names the field, or its flag (``by_flag``)."""
     for f in fields(options):
         value = getattr(options, f.name)
         default = f.default
+        name = flag(f) if by_flag else f.name
         if value is None and default is None:
             continue
         if isinstance(default, bool) or isinstance(value, bool):
@@ -275,21 +280,22 @@ def _check(options: Any) -> None:
             ok = isinstance(value, int)
         elif isinstance(default, float) or default is None:
             ok = isinstance(value, (int, float))
-            if ok and not math.isfinite(value):
-                raise ValueError(f"{f.name} must be finite, got {value}")
-            if ok:
-                object.__setattr__(options, f.name, float(value))
         elif isinstance(default, str):
             ok = isinstance(value, str)
         else:
             ok = True
         if not ok:
-            raise ValueError(f"{f.name} must be {_kind(default)}, got {value!r}")
+            raise ValueError(f"{name} must be {_kind(default)}, got {value!r}")
         choices = f.metadata.get("choices")
         if choices is not None and value not in choices:
             raise ValueError(
-                f"{f.name} must be one of {', '.join(map(repr, choices))}, got {value!r}"
+                f"{name} must be one of {', '.join(map(repr, choices))}, got {value!r}"
             )
+        check: Number | None = f.metadata.get("check")
+        if check is not None:
+            object.__setattr__(options, f.name, check.check(name, value))
+        elif isinstance(value, float) and not math.isfinite(value):
+            raise ValueError(f"{name} must be finite, got {value}")
 
 
 def _kind(default: Any) -> str:
@@ -325,7 +331,7 @@ def add_arguments(
             if isinstance(default, float)
             else str(default)
         )
-        kind = f.metadata.get("type") or (type(f.default) if f.default is not None else float)
+        kind = f.metadata.get("check") or f.metadata.get("type") or type(f.default)
         kw: dict[str, Any] = {
             "dest": f.name,
             "default": None if f.name in leave else default,

@@ -21,7 +21,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from .. import scenes
+from .. import flags, scenes
 from .._core import __version__
 from . import run, stress, sweep, workflow
 
@@ -36,7 +36,7 @@ EPILOG = (
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``hpm-rs`` (the subcommands; a scene's own flags are parsed
     by its parser, :func:`hpm_rs.cli.run.scene_parser`)."""
-    parser = argparse.ArgumentParser(
+    parser = flags.Parser(
         prog="hpm-rs",
         description="Hamiltonian particle method (Suzuki & Koshizuka): incompressible "
         "free-surface flow and elastic solids.",
@@ -71,8 +71,13 @@ def _list(args: argparse.Namespace) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of ``hpm-rs`` and ``python -m hpm_rs``; returns the exit code."""
-    args = build_parser().parse_args(list(sys.argv[1:] if argv is None else argv))
-    if args.command == "list":
-        return _list(args)
-    return COMMANDS[args.command](args)
+    """Entry point of ``hpm-rs`` and ``python -m hpm_rs``; returns the exit code (2 for a
+    flag refused while the command line is read, after its one error line; 0 after
+    ``--help``)."""
+    try:
+        args = build_parser().parse_args(list(sys.argv[1:] if argv is None else argv))
+        if args.command == "list":
+            return _list(args)
+        return COMMANDS[args.command](args)
+    except SystemExit as exc:  # argparse: --help, --version, or a refused flag
+        return exc.code if isinstance(exc.code, int) else 2

@@ -14,9 +14,9 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, NamedTuple
 
-from .. import scenes
+from .. import flags, scenes
 from ..run import runner
-from ..util import error, setup_logging
+from ..util import describe, error, setup_logging
 
 __all__ = ["RunRequest", "add", "parse_run", "resume_command", "run_command", "scene_parser"]
 
@@ -43,10 +43,14 @@ def add(sub: Any) -> None:
 
     res = sub.add_parser("resume", help="continue a run from the checkpoint in its folder")
     res.add_argument("folder", type=Path, help="the run folder (holds checkpoint.npz)")
-    res.add_argument("--t-end", type=float, default=None, help="new end time, s")
-    res.add_argument("--threads", type=int, default=None, help="worker threads")
+    res.add_argument("--t-end", type=flags.NON_NEGATIVE, default=None, help="new end time, s")
+    res.add_argument("--threads", type=flags.THREADS, default=None, help="worker threads, 0 = all")
     res.add_argument(
-        "--checkpoint-every", type=int, default=None, metavar="N", help="checkpoint interval"
+        "--checkpoint-every",
+        type=flags.WHOLE,
+        default=None,
+        metavar="N",
+        help="checkpoint interval in steps (0: only when the run ends)",
     )
     res.add_argument("--quiet", action="store_true", help="no progress on stderr")
 
@@ -98,9 +102,11 @@ def parse_run(target: str, rest: Sequence[str]) -> RunRequest:
         raise argparse.ArgumentError(
             None, f"unknown scene {target!r} (a scene file FILE.toml or one of: {known})"
         )
-    parser = argparse.ArgumentParser(prog=f"hpm-rs run {target}", description="run a scene file")
+    parser = flags.Parser(prog=f"hpm-rs run {target}", description="run a scene file")
     parser.add_argument("--out", type=Path, default=None, help="output folder ([output] dir)")
-    parser.add_argument("--threads", type=int, default=None, help="worker threads")
+    parser.add_argument(
+        "--threads", type=flags.THREADS, default=None, help="worker threads, 0 = all"
+    )
     _common_flags(parser)
     args = parser.parse_args(list(rest))
     loaded = scenes.load_scene(target)
@@ -124,6 +130,9 @@ def run_command(args: argparse.Namespace) -> int:
     except (scenes.SceneFileError, argparse.ArgumentError, ValueError) as exc:
         # A scene file's error names its file and line; a flag's its name and value.
         error(str(exc))
+        return 2
+    except Exception as exc:  # noqa: BLE001 - set-up from the flags ends in one line too
+        error(f"cannot set up the run: {describe(exc)}")
         return 2
     setup_logging(req.quiet)
     return runner.run(

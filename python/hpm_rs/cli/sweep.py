@@ -7,6 +7,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+from .. import flags
 from ..run import sweep
 from ..util import error
 
@@ -37,12 +38,20 @@ def add(sub: Any) -> None:
         help="a running Dask scheduler, e.g. tcp://host:8786 (default: a local cluster)",
     )
     sw.add_argument(
-        "--workers", type=int, default=0, help="local cluster: worker processes (0: cores)"
+        "--workers",
+        type=flags.Number(int, 0, note="0: one per core"),
+        default=0,
+        help="local cluster: worker processes (0: one per core)",
     )
-    sw.add_argument("--threads-per-run", type=int, default=1, help="core threads of each run (1)")
+    sw.add_argument(
+        "--threads-per-run",
+        type=flags.THREADS,
+        default=1,
+        help="core threads of each run, 0 = all (1)",
+    )
     sw.add_argument(
         "--connect-timeout",
-        type=float,
+        type=flags.POSITIVE,
         default=10.0,
         metavar="S",
         help="give up on a scheduler that does not answer within S seconds (10)",

@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from .. import plotting, scenes
+from .. import flags, plotting, scenes
 from ..util import atomic_write, describe, error
 
 __all__ = ["add", "animate_command", "plot_command", "scene_command"]
@@ -29,7 +29,7 @@ def add(sub: Any) -> None:
     an.add_argument(
         "-o", "--output", type=Path, default=None, help="FILE.gif or FILE.mp4 (DIR/animation.gif)"
     )
-    an.add_argument("--fps", type=int, default=15, help="frames per second (15)")
+    an.add_argument("--fps", type=flags.COUNT, default=15, help="frames per second (15)")
     an.add_argument(
         "--field",
         choices=("pressure", "pressure-raw", "speed", "density"),

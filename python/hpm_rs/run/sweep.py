@@ -251,6 +251,19 @@ def sweep(
         raise SweepError(
             f"{root} holds another sweep (sweep.csv); choose another --out or give --force"
         )
+    # Every configuration's parameters first, each value checked as its flag checks it:
+    # a grid holding a bad value is refused before a folder is made or a run started.
+    jobs = []
+    for k, overrides in enumerate(configs):
+        name = _config_name(k, overrides)
+        fixed = {"threads": threads, "frames_every": 0.0}
+        try:
+            params = configuration_parameters(scene, spec, base, {**overrides, **fixed})
+        except ValueError as exc:
+            given = ", ".join(f"{key}={value}" for key, value in overrides.items())
+            raise SweepError(f"--param {given}: {exc}") from None
+        params["out"] = str(root / "runs" / name)
+        jobs.append((name, overrides, params))
     try:
         (root / "runs").mkdir(parents=True, exist_ok=True)
         probe = root / ".write-test"
@@ -258,13 +271,6 @@ def sweep(
         probe.unlink()
     except OSError as exc:
         raise SweepError(f"cannot write to the output folder {root}: {describe(exc)}")
-    jobs = []
-    for k, overrides in enumerate(configs):
-        name = _config_name(k, overrides)
-        fixed = {"threads": threads, "frames_every": 0.0}
-        params = configuration_parameters(scene, spec, base, {**overrides, **fixed})
-        params["out"] = str(root / "runs" / name)
-        jobs.append((name, overrides, params))
 
     client = _client(scheduler, workers, connect_timeout)
     started = time.perf_counter()

@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .. import options
+from .. import flags, options
 from ..util import describe, error
 
 __all__ = ["SceneSpec", "cells", "draw", "series"]
@@ -74,9 +74,7 @@ class SceneSpec:
     def parser(self, prog: str | None = None, *, run: bool = True) -> argparse.ArgumentParser:
         """The argument parser of ``hpm-rs run NAME``: the scene's flags, then (``run``) the
         run options with this scene's defaults."""
-        parser = argparse.ArgumentParser(
-            prog=prog or f"hpm-rs run {self.name}", description=self.description
-        )
+        parser = flags.Parser(prog=prog or f"hpm-rs run {self.name}", description=self.description)
         self.add_arguments(parser)
         if run:
             group = parser.add_argument_group("run options")
@@ -88,7 +86,11 @@ class SceneSpec:
 
     def run_parameters(self, args: argparse.Namespace) -> dict[str, Any]:
         """The full parameter dict of a run from the flags of :meth:`parser`: the scene's
-        own, then the run options (checked by the run loop), with ``dt`` resolved."""
+        own, then the run options, with ``dt`` resolved. Each numeric flag's value is
+        checked as itself first (:func:`hpm_rs.flags.check_namespace`; ``ValueError``
+        naming the flag), whether argparse read it or a script or a sweep set it, before
+        anything (a preset, the step) is derived from it."""
+        flags.check_namespace(self.parser(), args)
         params = self.parameters(args)
         for name in (f.name for f in fields(options.RunOptions)):
             value = getattr(args, name, None)

@@ -10,6 +10,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from .._core import ElasticSimulation
+from ..flags import NON_NEGATIVE, POSITIVE, Number
 from ..solids import Material, ring, simulation
 from .base import cells
 from .solid import SolidSceneSpec, line_plot, series, whole
@@ -70,6 +71,8 @@ class CollidingRings(SolidSceneSpec):
         "speed": "approach speed of each ring, m/s (0.059 c0)",
         "gap": "initial gap between the rings, m (2 dx)",
     }
+    checks: ClassVar[dict[str, Number]] = {"speed": POSITIVE, "gap": NON_NEGATIVE}
+    """The rings approach each other; a gap of 0 starts them touching."""
     extra_columns: ClassVar[list[str]] = [
         "vx_ring0",
         "vx_ring1",

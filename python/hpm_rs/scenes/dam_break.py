@@ -24,6 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .. import _core, geometry, options
+from ..flags import POSITIVE, Number
 from ..options import FluidOptions
 from .base import cells, draw
 from .base import series as _series
@@ -42,6 +43,9 @@ __all__ = [
 DEFAULTS: dict[str, Any] = {"free_surface": "unilateral"}
 """The dam break's own defaults of :class:`~hpm_rs.options.FluidOptions`: the unilateral
 free surface (density at most the rest density, pressure non-negative)."""
+
+HEIGHT_RATIO = 2.0
+"""The column's height in widths (n² = 2)."""
 
 SNAPSHOT_T = (0.0, 1.0, 2.0, 3.0)
 """Dimensionless times T = t√(2g/a) of the particle snapshots."""
@@ -104,7 +108,7 @@ def dam_break_particles(
     width: float = 0.2,
     spacing: float = 0.01,
     *,
-    height_ratio: float = 2.0,
+    height_ratio: float = HEIGHT_RATIO,
     tank_ratio: float = 4.0,
     wall_ratio: float = 3.0,
     depth: float | None = None,
@@ -202,17 +206,23 @@ class DamBreak(FluidSceneSpec):
     def add_arguments(self, parser: argparse.ArgumentParser) -> None:
         parser.add_argument("--dim", type=int, choices=(2, 3), default=2, help="dimension (2)")
         parser.add_argument(
-            "--a", type=float, default=0.2, help="column width a, m (0.2; height 2a)"
+            "--a", type=POSITIVE, default=0.2, help="column width a, m (0.2; height 2a)"
         )
-        parser.add_argument("--dx", type=float, default=0.01, help="particle spacing, m (0.01)")
+        parser.add_argument("--dx", type=POSITIVE, default=0.01, help="particle spacing, m (0.01)")
         parser.add_argument(
-            "--tank-ratio", type=float, default=4.0, help="tank length in column widths (4)"
+            "--tank-ratio",
+            type=Number(float, 1.0, strict=True),
+            default=4.0,
+            help="tank length in column widths, above 1 (4)",
         )
         parser.add_argument(
-            "--wall-ratio", type=float, default=3.0, help="wall height in column widths (3)"
+            "--wall-ratio",
+            type=Number(float, HEIGHT_RATIO),
+            default=3.0,
+            help=f"wall height in column widths, at least the column's {HEIGHT_RATIO:g} (3)",
         )
         parser.add_argument(
-            "--depth", type=float, default=None, help="3D: column and tank depth, m (a)"
+            "--depth", type=POSITIVE, default=None, help="3D: column and tank depth, m (a)"
         )
         self.add_fluid_arguments(parser)
 

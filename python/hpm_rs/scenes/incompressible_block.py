@@ -4,19 +4,22 @@ volume-constraint residual) while the block oscillates about its reference shape
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
 
 from .._core import ElasticSimulation
+from ..flags import POSITIVE, Number
 from ..solids import Material, rectangle, simulation
 from .base import cells
 from .oscillating_plate import plate_material
 from .solid import SolidSceneSpec, line_plot, series, whole
 
 __all__ = ["IncompressibleBlock", "incompressible_block_simulation"]
+
+STRETCH = Number(float, 0.5, high=2.0)
+"""The initial stretches the block is released from."""
 
 
 def incompressible_block_simulation(
@@ -31,8 +34,7 @@ def incompressible_block_simulation(
 ) -> ElasticSimulation:
     """A square of side ``side`` whose reference is the lattice, released at rest from the
     volume-preserving stretch ``x → s x``, ``y → y / s`` about its centre (``J = 1``)."""
-    if not (math.isfinite(stretch) and 0.5 <= stretch <= 2.0):
-        raise ValueError(f"stretch must lie in [0.5, 2], got {stretch}")
+    STRETCH.check("stretch", stretch)
     mat = plate_material(material)
     h = 0.5 * side
     body = rectangle((-h, -h), (h, h), dx)
@@ -68,6 +70,7 @@ class IncompressibleBlock(SolidSceneSpec):
         "side": "edge length of the square, m",
         "stretch": "initial stretch s along x (y by 1/s), released at rest",
     }
+    checks: ClassVar[dict[str, Number]] = {"side": POSITIVE, "stretch": STRETCH}
     extra_columns: ClassVar[list[str]] = ["width"]
 
     def material(self, params: dict[str, Any]) -> Material:

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from ..flags import Number
 from ..io.scenefile import (
     Doc,
     SceneFileError,
@@ -57,6 +58,12 @@ def _builtin_params(
         action = actions[name]
         if isinstance(action, (argparse._StoreTrueAction, argparse._StoreFalseAction)):
             converted: Any = boolean(doc, key, value)
+        elif isinstance(action.type, Number):
+            check = action.type
+            converted = (integer if check.kind is int else number)(doc, key, value)
+            problem = check.problem(converted)
+            if problem is not None:
+                raise doc.fail(key, problem)
         elif action.type is float:
             converted = number(doc, key, value)
         elif action.type is int:

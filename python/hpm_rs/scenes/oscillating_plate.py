@@ -12,6 +12,7 @@ import numpy as np
 
 from .._core import ElasticSimulation
 from ..analysis.plate import measured_period, plate_mode_velocity, plate_period_theory
+from ..flags import FINITE, Number
 from ..solids import Material, rectangle, simulation
 from .base import cells
 from .solid import SolidSceneSpec, line_plot, series, whole
@@ -85,6 +86,8 @@ class OscillatingPlate(SolidSceneSpec):
         "dx": "particle spacing, m; H/dx particles through the thickness (0.002: 10)",
         "v_f": "initial tip velocity over c0 = sqrt(K/rho)",
     }
+    checks: ClassVar[dict[str, Number]] = {"v_f": FINITE}
+    """``v_f``: either sign (the mode's two directions); 0 leaves the plate at rest."""
     extra_columns: ClassVar[list[str]] = ["tip_x", "tip_y"]
 
     def material(self, params: dict[str, Any]) -> Material:

@@ -14,6 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .._core import ElasticSimulation
+from ..flags import NON_NEGATIVE, POSITIVE, Number
 from ..solids import MATERIAL_NAMES, Material
 from .base import SceneSpec
 
@@ -41,6 +42,13 @@ BASE_COLUMNS = [
     "newton_iterations",
     "min_jacobian",
 ]
+
+DIMS = (2, 3)
+"""The values of a solid scene's ``--dim``."""
+
+CHECKS: dict[str, Number] = {"dx": POSITIVE, "hourglass": NON_NEGATIVE}
+"""What the options every solid scene shares accept (:class:`~hpm_rs.flags.Number`); a
+scene's own are in its :attr:`SolidSceneSpec.checks`."""
 
 _HELP = {
     "hourglass": "dimensionless hourglass stiffness kappa, 0 = off",
@@ -94,6 +102,9 @@ class SolidSceneSpec(SceneSpec):
     """The scene's own options and defaults (one flag each)."""
     help: ClassVar[dict[str, str]] = {}
     """Help texts of the scene's own options."""
+    checks: ClassVar[dict[str, Number]] = {}
+    """What each numeric option of :attr:`own` accepts, beyond the shared :data:`CHECKS`
+    (every numeric option declares one: its flag's type and check)."""
     extra_columns: ClassVar[list[str]] = []
     samples: int = 400
     title: str = ""
@@ -137,12 +148,15 @@ class SolidSceneSpec(SceneSpec):
                 parser.add_argument(flag, choices=MATERIAL_NAMES, default=default, help=text)
             elif key == "integrator":
                 parser.add_argument(flag, choices=INTEGRATORS, default=default, help=text)
+            elif key == "dim":
+                parser.add_argument(flag, type=int, choices=DIMS, default=default, help=text)
             elif isinstance(default, str):
                 parser.add_argument(flag, default=default, help=text)
-            elif isinstance(default, int):
-                parser.add_argument(flag, type=int, default=default, help=text)
             else:
-                parser.add_argument(flag, type=float, default=default, help=text)
+                check = {**CHECKS, **self.checks}.get(key)
+                if check is None:
+                    raise TypeError(f"{self.name}: the option {key!r} declares no check")
+                parser.add_argument(flag, type=check, default=default, help=text)
         parser.epilog = (
             f"Without --dt the step is {CFL} dx / c for the chosen --dx and material "
             f"({self.default_dt:.3g} s at the defaults)."

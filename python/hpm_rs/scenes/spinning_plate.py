@@ -11,6 +11,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .._core import ElasticSimulation
+from ..flags import FINITE, POSITIVE, Number
 from ..solids import Material, box, rectangle, simulation
 from .base import cells
 from .oscillating_plate import plate_material
@@ -67,6 +68,8 @@ class SpinningPlate(SolidSceneSpec):
         "omega": "angular velocity about z, rad/s",
         "dim": "2 (plane strain square) or 3 (cube)",
     }
+    checks: ClassVar[dict[str, Number]] = {"side": POSITIVE, "omega": FINITE}
+    """``omega``: either sense of rotation; 0 leaves the plate at rest."""
 
     def material(self, params: dict[str, Any]) -> Material:
         return plate_material(params["material"])

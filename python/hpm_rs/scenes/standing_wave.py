@@ -23,6 +23,7 @@ from numpy.typing import NDArray
 
 from .. import _core, options
 from ..analysis import surface, theory
+from ..flags import COUNT, FINITE, NON_NEGATIVE, POSITIVE
 from ..options import FluidOptions, to_params
 from . import relaxed_start as kept
 from .base import cells
@@ -275,12 +276,15 @@ class StandingWave(FluidSceneSpec):
 
     def add_arguments(self, parser: argparse.ArgumentParser) -> None:
         parser.add_argument("--dim", type=int, choices=(2, 3), default=2, help="dimension (2)")
-        parser.add_argument("--dx", type=float, default=0.01, help="particle spacing, m (0.01)")
+        parser.add_argument("--dx", type=POSITIVE, default=0.01, help="particle spacing, m (0.01)")
         parser.add_argument(
-            "--amplitude", type=float, default=0.1, help="wave amplitude A, m (0.1)"
+            "--amplitude",
+            type=FINITE,
+            default=0.1,
+            help="wave amplitude A, m, below the depth in size; 0: still water (0.1)",
         )
-        parser.add_argument("--depth", type=float, default=1.0, help="water depth h, m (1)")
-        parser.add_argument("--wavelength", type=float, default=2.0, help="wavelength λ, m (2)")
+        parser.add_argument("--depth", type=POSITIVE, default=1.0, help="water depth h, m (1)")
+        parser.add_argument("--wavelength", type=POSITIVE, default=2.0, help="wavelength λ, m (2)")
         parser.add_argument(
             "--walls",
             choices=("planar", "particles"),
@@ -288,7 +292,7 @@ class StandingWave(FluidSceneSpec):
             help="bottom wall: smeared planar wall or wall particles (planar)",
         )
         parser.add_argument(
-            "--slab-layers", type=int, default=8, help="lattice layers across the 3D slab (8)"
+            "--slab-layers", type=COUNT, default=8, help="lattice layers across the 3D slab (8)"
         )
         parser.add_argument(
             "--lattice",
@@ -299,9 +303,10 @@ class StandingWave(FluidSceneSpec):
         )
         parser.add_argument(
             "--relax-time",
-            type=float,
+            type=NON_NEGATIVE,
             default=2.0,
-            help="simulated seconds of relaxation for --lattice relaxed (2)",
+            help="simulated seconds of relaxation for --lattice relaxed; 0: the stretched "
+            "lattice unrelaxed (2)",
         )
         parser.add_argument(
             "--relaxed-from",
