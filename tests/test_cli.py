@@ -286,4 +286,6 @@ def test_invalid_input_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str
     assert code == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("hpm-rs: error:")
-    assert json.loads((tmp_path / "summary.json").read_text())["error"]
+    assert "whole number" in err[0] and "spacings" in err[0]
+    # Refused while the scene is built: the folder (the user's) is left as it was.
+    assert list(tmp_path.iterdir()) == []

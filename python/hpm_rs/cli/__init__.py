@@ -12,7 +12,8 @@
 
 Exit codes: 0 success, 1 interrupted (Ctrl-C or SIGTERM; the last good state is written),
 2 invalid input or a failed step (whatever was gathered up to the failure is written, with
-``"error"`` in ``summary.json``).
+``"error"`` in ``summary.json``; a run refused before its first step, by a flag, the size
+estimate or its scene's set-up, leaves nothing behind).
 """
 
 from __future__ import annotations

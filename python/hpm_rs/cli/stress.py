@@ -4,11 +4,11 @@
 from __future__ import annotations
 
 import argparse
-import math
+import shutil
 from pathlib import Path
 from typing import Any
 
-from .. import _core, scenes
+from .. import _core, flags, scenes
 from ..run import stress
 from ..run.folder import FolderRefused, claim
 from ..util import describe, error
@@ -30,17 +30,23 @@ def add(sub: Any) -> None:
 def add_battery_arguments(parser: argparse.ArgumentParser) -> None:
     """The battery's own flags."""
     parser.add_argument(
-        "--reverse-steps", type=int, default=1000, help="steps forward and back (1000)"
+        "--reverse-steps", type=flags.COUNT, default=1000, help="steps forward and back (1000)"
     )
     parser.add_argument(
-        "--long-t", type=float, default=10.0, help="simulated time of the drift run, s (10)"
+        "--long-t",
+        type=flags.POSITIVE,
+        default=10.0,
+        help="simulated time of the drift run, s (10)",
     )
     parser.add_argument(
-        "--probe-t", type=float, default=0.5, help="simulated time of each dt probe, s (0.5)"
+        "--probe-t",
+        type=flags.POSITIVE,
+        default=0.5,
+        help="simulated time of each dt probe, s (0.5)",
     )
     parser.add_argument(
         "--energy-threshold",
-        type=float,
+        type=flags.POSITIVE,
         default=0.1,
         help="energy error (of the scale) that counts as unstable in a probe (0.1)",
     )
@@ -57,14 +63,16 @@ def _parser(prog: str, spec: scenes.SceneSpec | None) -> argparse.ArgumentParser
     if spec is not None:
         parser = spec.parser(prog=prog, run=False)
         parser.add_argument(
-            "--dt", type=float, default=None, help=f"time step, s ({spec.dt_help()})"
+            "--dt", type=flags.POSITIVE, default=None, help=f"time step, s ({spec.dt_help()})"
         )
         default_threads: int | None = 0
     else:
-        parser = argparse.ArgumentParser(prog=prog, description="stress a scene file")
+        parser = flags.Parser(prog=prog, description="stress a scene file")
         default_threads = None
     add_battery_arguments(parser)
-    parser.add_argument("--threads", type=int, default=default_threads, help="worker threads")
+    parser.add_argument(
+        "--threads", type=flags.THREADS, default=default_threads, help="worker threads, 0 = all"
+    )
     parser.add_argument("--out", type=Path, default=None, help="output folder (out/stress-NAME)")
     parser.add_argument("--quiet", action="store_true", help="no report on stdout")
     parser.add_argument(
@@ -98,29 +106,25 @@ def stress_command(args: argparse.Namespace) -> int:
         )
         return 2
     out = a.out if a.out is not None else Path("out") / f"stress-{name}"
+    dt = params.get("dt")
+    if not flags.POSITIVE.accepts(dt):  # a scene file's step, or one a scene derived
+        error(f"--dt must be {flags.POSITIVE.describe()}, got {dt}")
+        return 2
     try:
-        claim(out, force=a.force)
+        created = claim(out, force=a.force)
     except FolderRefused as exc:
         error(str(exc))
         return 2
-    return _run_battery(spec, params, out, a)
+    code = _run_battery(spec, params, out, a)
+    if code != 0 and created is not None:
+        # The battery writes only when it is done: a failed one made only the folder.
+        shutil.rmtree(created, ignore_errors=True)
+    return code
 
 
 def _run_battery(
     spec: scenes.SceneSpec, params: dict[str, Any], out: Path, args: argparse.Namespace
 ) -> int:
-    if args.reverse_steps < 1:
-        error("--reverse-steps must be positive")
-        return 2
-    for name in ("long_t", "probe_t", "energy_threshold"):
-        v = getattr(args, name)
-        if not (math.isfinite(v) and v > 0.0):
-            error(f"--{name.replace('_', '-')} must be positive, got {v}")
-            return 2
-    dt = params.get("dt")
-    if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0.0):
-        error(f"--dt must be positive, got {dt}")
-        return 2
     try:
         result = stress.stress(
             spec,

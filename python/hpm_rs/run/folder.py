@@ -30,11 +30,13 @@ class FolderRefused(ValueError):
     """The output folder cannot be used for this run; the message says why."""
 
 
-def claim(out: Path, *, resume: bool = False, force: bool = False) -> bool:
+def claim(out: Path, *, resume: bool = False, force: bool = False) -> Path | None:
     """Makes ``out`` this run's folder, or raises :class:`FolderRefused`: when it holds
     another run's outputs (unless ``force``, or ``resume``: the folder's own run), when any
     of those is a symbolic link (nothing is written or deleted through one), or when it
-    cannot be written. Returns whether it made the folder."""
+    cannot be written. Returns the topmost folder it made (``out`` or a parent of it that
+    did not exist: removing it undoes the claim of a run refused at set-up), or ``None``
+    when ``out`` existed."""
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise FolderRefused(f"the output folder {out} is a file")
@@ -50,7 +52,7 @@ def claim(out: Path, *, resume: bool = False, force: bool = False) -> bool:
             f"{out} holds another run's outputs ({', '.join(present)}); choose another --out, "
             "continue that run with `hpm-rs resume`, or give --force to replace them"
         )
-    created = not out.exists()
+    created = _topmost_missing(out)
     try:
         out.mkdir(parents=True, exist_ok=True)
         probe = out / f".write-test{os.getpid()}"
@@ -59,3 +61,16 @@ def claim(out: Path, *, resume: bool = False, force: bool = False) -> bool:
     except OSError as exc:
         raise FolderRefused(f"cannot write to the output folder {out}: {exc}") from None
     return created
+
+
+def _topmost_missing(out: Path) -> Path | None:
+    """The outermost folder of ``out``'s path that does not exist yet (``None``: ``out``
+    exists)."""
+    if out.exists():
+        return None
+    top = out
+    for parent in out.parents:
+        if parent.exists() or parent.is_symlink():
+            break
+        top = parent
+    return top

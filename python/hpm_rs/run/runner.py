@@ -19,6 +19,7 @@ Exit codes: 0 success, 1 interrupted (Ctrl-C or SIGTERM), 2 invalid input or a f
 
 from __future__ import annotations
 
+import contextlib
 import json
 import shutil
 import time
@@ -33,16 +34,16 @@ from ..io.checkpoint import CHECKPOINT, load_checkpoint
 from ..scenes import SceneSpec
 from ..util import describe, error
 from .budget import check
-from .folder import claim
+from .folder import RUN_OUTPUTS, claim
 from .loop import Terminated, step_through, write_summary
 from .progress import SetupProgress
 
-__all__ = ["RunFailed", "Terminated", "resume", "run", "run_scene"]
+__all__ = ["RunFailed", "Terminated", "attempt", "resume", "run", "run_scene"]
 
 
 class RunFailed(RuntimeError):
     """:func:`run_scene`: the run ended with a non-zero exit code; ``summary`` is what
-    its ``summary.json`` holds."""
+    its ``summary.json`` holds (only ``"error"`` for a run refused before it wrote one)."""
 
     def __init__(self, code: int, summary: dict[str, Any]) -> None:
         super().__init__(f"the run failed (exit {code}): {summary.get('error')}")
@@ -68,7 +69,35 @@ def run(
 
     Before anything is built or written the run options are checked, the folder claimed
     (:func:`~hpm_rs.run.folder.claim`) and the run's size estimated against the machine
-    (:func:`~hpm_rs.run.budget.check`); any of them refuses with one line and exit 2."""
+    (:func:`~hpm_rs.run.budget.check`); any of them refuses with one line and exit 2. A
+    fresh run refused while its scene is built (a value the builder refuses, as a
+    spacing that does not divide the wavelength) leaves nothing behind either: what it
+    made, the folder included, is removed."""
+    return attempt(
+        spec,
+        params,
+        out,
+        quiet=quiet,
+        checkpoint_every=checkpoint_every,
+        resume_from=resume_from,
+        sim=sim,
+        force=force,
+    )[0]
+
+
+def attempt(
+    spec: SceneSpec,
+    params: dict[str, Any],
+    out: Path,
+    *,
+    quiet: bool = False,
+    checkpoint_every: int = 0,
+    resume_from: dict[str, Any] | None = None,
+    sim: Any = None,
+    force: bool = False,
+) -> tuple[int, str | None]:
+    """:func:`run`, returning the exit code and, for a run refused before it wrote a
+    ``summary.json``, the refusal's line (``None`` otherwise)."""
     out = Path(out)
     resumed = resume_from is not None
     try:
@@ -76,19 +105,18 @@ def run(
             options.RunOptions, {**params, "checkpoint_every": checkpoint_every}
         )
         created = claim(out, resume=resumed, force=force)
+        present = {n for n in RUN_OUTPUTS if (out / n).exists()}
         try:
             start_step = int(resume_from["meta"].get("step", 0)) if resume_from else 0
             check(spec, params, out, max_memory=run_options.max_memory, start_step=start_step)
             if not resumed:
                 params = spec.prepare(params, out)
         except (ValueError, OSError, TypeError, KeyError):
-            if created:  # refused before anything was written: leave no folder behind
-                shutil.rmtree(out, ignore_errors=True)
+            _undo(out, created, present)  # refused before anything was written
             raise
     except (ValueError, OSError, TypeError, KeyError) as exc:
         # FolderRefused, BudgetRefused, a bad option: nothing was written.
-        error(str(exc) if isinstance(exc, ValueError) else describe(exc))
-        return 2
+        return _refuse(str(exc) if isinstance(exc, ValueError) else describe(exc))
     summary: dict[str, Any] = {
         "scene": spec.name,
         "parameters": params,
@@ -113,14 +141,19 @@ def run(
             prior_history = resume_from["history"]
             snapshots = list(resume_from["snapshots"])
     except KeyboardInterrupt:
-        return _setup_failed(out, summary, "interrupted while setting up", code=1)
+        # What the set-up kept (a relaxation's progress) stays for the next try.
+        return _setup_failed(out, summary, "interrupted while setting up", code=1), None
     except SystemExit:
         raise
     except BaseException as exc:  # noqa: BLE001 - a MemoryError or a core panic included
-        return _setup_failed(out, summary, describe(exc))
+        if resumed:
+            return _setup_failed(out, summary, describe(exc)), None
+        # A fresh run refused at set-up: nothing of it is worth keeping.
+        _undo(out, created, present)
+        return _refuse(describe(exc))
     # Building the scene (for a relaxed lattice, the relaxation run); not in wall_time_s.
     summary["setup_time_s"] = time.perf_counter() - setup_start
-    return step_through(
+    code = step_through(
         spec,
         params,
         out,
@@ -133,6 +166,29 @@ def run(
         checkpoint_every=checkpoint_every,
         resumed=resumed,
     )
+    return code, None
+
+
+def _refuse(message: str) -> tuple[int, str]:
+    error(message)
+    return 2, " ".join(message.split())
+
+
+def _undo(out: Path, created: Path | None, present: set[str]) -> None:
+    """Removes what a refused run made: the folders it created (``created``, the topmost),
+    or in a folder that was there before, the run outputs that were not (``present``)."""
+    if created is not None:
+        shutil.rmtree(created, ignore_errors=True)
+        return
+    for name in RUN_OUTPUTS:
+        path = out / name
+        if name in present or path.is_symlink() or not path.exists():
+            continue
+        if path.is_dir():
+            shutil.rmtree(path, ignore_errors=True)
+        else:
+            with contextlib.suppress(OSError):
+                path.unlink()
 
 
 def _check_history(prior: dict[str, NDArray[np.float64]], sim: Any) -> None:
@@ -228,17 +284,19 @@ def run_scene(
     the scene's defaults (its flags' names with ``_``, e.g. ``dx=0.01``, ``t_end=0.1``,
     ``output_every_s=1e-3``); ``dt`` is scaled with them when not given; ``force`` replaces
     another run's outputs in ``out``. Raises
-    ``ValueError`` for an unknown scene or parameter and :class:`RunFailed` when the run
-    does not finish."""
+    ``ValueError`` for an unknown scene or parameter or a value its flag refuses
+    (:mod:`hpm_rs.flags`) and :class:`RunFailed` when the run does not finish."""
     spec = scenes.SCENES.get(name)
     if spec is None:
         raise ValueError(f"unknown scene {name!r}; expected one of {', '.join(scenes.SCENES)}")
     params = scene_parameters(spec, parameters)
     folder = Path(out)
     params["out"] = str(folder)
-    code = run(
+    code, refused = attempt(
         spec, params, folder, quiet=quiet, checkpoint_every=params["checkpoint_every"], force=force
     )
+    if refused is not None:
+        raise RunFailed(code, {"error": refused})
     summary: dict[str, Any] = json.loads((folder / "summary.json").read_text(encoding="utf-8"))
     if code != 0:
         raise RunFailed(code, summary)

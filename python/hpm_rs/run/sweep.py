@@ -32,7 +32,7 @@ from tqdm import tqdm
 
 from .. import scenes
 from ..util import atomic_write, describe, error
-from .runner import run, scene_parameters
+from .runner import attempt, scene_parameters
 
 __all__ = ["SweepError", "configurations", "parse_grid", "resolve", "run_one", "sweep"]
 
@@ -178,7 +178,7 @@ def run_one(
     if spec is None:
         raise SweepError(f"unknown scene {scene_name!r}")
     started = time.perf_counter()
-    code = run(
+    code, refused = attempt(
         spec,
         params,
         Path(out),
@@ -189,7 +189,11 @@ def run_one(
     wall = time.perf_counter() - started
     summary: dict[str, Any] = {}
     try:
-        summary = json.loads((Path(out) / "summary.json").read_text(encoding="utf-8"))
+        summary = (
+            {"error": refused}
+            if refused is not None
+            else json.loads((Path(out) / "summary.json").read_text(encoding="utf-8"))
+        )
     except (OSError, ValueError) as exc:
         summary = {"error": f"no summary: {describe(exc)}"}
     return {
