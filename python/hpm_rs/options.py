@@ -152,7 +152,8 @@ class FluidOptions:
     tolerance: float = _opt(_CORE["tolerance"], "Newton tolerance on max|g|/V", check=POSITIVE)
     symbolic_reuse: int = _opt(
         _CORE["symbolic_reuse"],
-        "neighbour-list rebuilds across which the Cholesky pattern and symbolic analysis are kept",
+        "neighbour-list rebuilds across which the Cholesky pattern and symbolic analysis are "
+        "kept (0: analysed anew at every rebuild)",
         check=WHOLE,
     )
     solve_precision: str = _opt(

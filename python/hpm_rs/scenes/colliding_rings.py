@@ -69,7 +69,7 @@ class CollidingRings(SolidSceneSpec):
     help: ClassVar[dict[str, str]] = {
         "dx": "spacing through the ring wall, m (0.002: 5 layers)",
         "speed": "approach speed of each ring, m/s (0.059 c0)",
-        "gap": "initial gap between the rings, m (2 dx)",
+        "gap": "initial gap between the rings, m; 0: touching (2 dx)",
     }
     checks: ClassVar[dict[str, Number]] = {"speed": POSITIVE, "gap": NON_NEGATIVE}
     """The rings approach each other; a gap of 0 starts them touching."""

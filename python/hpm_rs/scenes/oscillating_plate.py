@@ -84,7 +84,7 @@ class OscillatingPlate(SolidSceneSpec):
     }
     help: ClassVar[dict[str, str]] = {
         "dx": "particle spacing, m; H/dx particles through the thickness (0.002: 10)",
-        "v_f": "initial tip velocity over c0 = sqrt(K/rho)",
+        "v_f": "initial tip velocity over c0 = sqrt(K/rho), either sign; 0: at rest",
     }
     checks: ClassVar[dict[str, Number]] = {"v_f": FINITE}
     """``v_f``: either sign (the mode's two directions); 0 leaves the plate at rest."""

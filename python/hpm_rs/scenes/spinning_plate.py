@@ -65,7 +65,7 @@ class SpinningPlate(SolidSceneSpec):
     help: ClassVar[dict[str, str]] = {
         "dx": "particle spacing, m",
         "side": "edge length of the square (3D: cube), m",
-        "omega": "angular velocity about z, rad/s",
+        "omega": "angular velocity about z, rad/s, either sense; 0: at rest",
         "dim": "2 (plane strain square) or 3 (cube)",
     }
     checks: ClassVar[dict[str, Number]] = {"side": POSITIVE, "omega": FINITE}
