@@ -11,6 +11,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .._core import ElasticSimulation
+from ..flags import FINITE, POSITIVE, Number
 from ..solids import Material, box, rectangle, simulation
 from .base import cells
 from .oscillating_plate import plate_material
@@ -64,9 +65,11 @@ class SpinningPlate(SolidSceneSpec):
     help: ClassVar[dict[str, str]] = {
         "dx": "particle spacing, m",
         "side": "edge length of the square (3D: cube), m",
-        "omega": "angular velocity about z, rad/s",
+        "omega": "angular velocity about z, rad/s, either sense; 0: at rest",
         "dim": "2 (plane strain square) or 3 (cube)",
     }
+    checks: ClassVar[dict[str, Number]] = {"side": POSITIVE, "omega": FINITE}
+    """``omega``: either sense of rotation; 0 leaves the plate at rest."""
 
     def material(self, params: dict[str, Any]) -> Material:
         return plate_material(params["material"])
