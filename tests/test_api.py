@@ -435,16 +435,20 @@ def test_a_single_precision_factor_keeps_the_trajectory_and_resumes_bit_for_bit(
         double.load_state(state)
 
 
-def test_a_checkpoint_of_the_format_before_the_one_integrator_is_refused_by_name() -> None:
-    # Checkpoints carry the format of their layout and fingerprint (2 since the core put
-    # every system under one integrator); one without it (format 1) is refused with a
-    # message that says so, not as a fingerprint mismatch.
+def test_a_checkpoint_of_an_earlier_format_is_refused_by_name() -> None:
+    # Checkpoints carry the format of their layout and fingerprint (3 since the solver
+    # options split into the integrator's and the factor's; 2 before, since the core put
+    # every system under one integrator); one without it (format 1) or of format 2 is
+    # refused with a message that says so, not as a fingerprint mismatch.
     sim = standing_wave_simulation(spacing=0.05, dt=2e-3, threads=1)
     state = sim.state()
-    assert int(state["format"]) == 2
+    assert int(state["format"]) == 3
     old = dict(state)
     del old["format"]
-    with pytest.raises(ValueError, match="format 1 and this build reads format 2"):
+    with pytest.raises(ValueError, match="format 1 and this build reads format 3"):
+        standing_wave_simulation(spacing=0.05, dt=2e-3, threads=1).load_state(old)
+    old["format"] = 2
+    with pytest.raises(ValueError, match="format 2 and this build reads format 3"):
         standing_wave_simulation(spacing=0.05, dt=2e-3, threads=1).load_state(old)
     # The thread count is not part of the fingerprint.
     other = standing_wave_simulation(spacing=0.05, dt=2e-3, threads=2)
