@@ -1,4 +1,4 @@
-//! Times the symbolic analysis of an exported Newton matrix: `cargo run --release --example
+//! Times the symbolic analysis of an exported Newton matrix: `cargo bench -p hpm-core --bench
 //! analysis_timing -- FILE [REPS]`, FILE as written by `benches/ordering_study.py` (see
 //! `ordering_study.rs`). Prints the best and the median of REPS calls of the geometric
 //! nested dissection, of `Cholesky::analyse` on its order and, inside it, of faer's symbolic
@@ -38,7 +38,8 @@ fn stats(mut t: Vec<f64>) -> String {
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let args: Vec<String> = std::env::args().collect();
+    // `cargo bench` passes `--bench` after the arguments; it is not one of them.
+    let args: Vec<String> = std::env::args().filter(|a| a != "--bench").collect();
     let file = args.get(1).ok_or("usage: analysis_timing FILE [REPS]")?;
     let reps: usize = args.get(2).map(|s| s.parse()).transpose()?.unwrap_or(15);
     let mut bytes = Vec::new();

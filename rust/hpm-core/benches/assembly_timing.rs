@@ -1,4 +1,4 @@
-//! Times `assemble_newton_matrix` alone on one thread: `cargo run --release --example
+//! Times `assemble_newton_matrix` alone on one thread: `cargo bench -p hpm-core --bench
 //! assembly_timing -- [DX] [SUPPORT] [REPS]` (a standing-wave lattice jittered by 0.13 dx,
 //! skin 0.15). Prints the best and the median of REPS calls and a hash of the values, which
 //! must not change when only the speed of the assembly does; and the same for
@@ -9,7 +9,8 @@ use hpm_core::system::fluid::{assemble_newton_matrix, newton_pattern, FluidModel
 use hpm_core::{Kernel, KernelKind, Kind};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let args: Vec<String> = std::env::args().collect();
+    // `cargo bench` passes `--bench` after the arguments; it is not one of them.
+    let args: Vec<String> = std::env::args().filter(|a| a != "--bench").collect();
     let dx: f64 = args.get(1).map(|s| s.parse()).transpose()?.unwrap_or(0.02);
     let support: f64 = args.get(2).map(|s| s.parse()).transpose()?.unwrap_or(4.0);
     let reps: usize = args.get(3).map(|s| s.parse()).transpose()?.unwrap_or(30);

@@ -1,5 +1,5 @@
-//! Fill-reducing orderings of an exported Newton matrix compared: `cargo run --release
-//! --example ordering_study -- FILE [REPS]`. FILE holds `n, nnz, dim` (u64), the full
+//! Fill-reducing orderings of an exported Newton matrix compared: `cargo bench -p hpm-core
+//! --bench ordering_study -- FILE [REPS]`. FILE holds `n, nnz, dim` (u64), the full
 //! symmetric CSR `indptr, indices` (u64) and `data` (f64), then the positions (f64, n × dim),
 //! as written by `benches/ordering_study.py`. Prints, per ordering, the factor's entries, its
 //! flops and the single-precision factorisation time (best and median of REPS) on the
@@ -241,7 +241,8 @@ fn nd_variant(a: &SymmetricMatrix, pts: &[[f64; 2]], k: Knobs) -> Vec<usize> {
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let args: Vec<String> = std::env::args().collect();
+    // `cargo bench` passes `--bench` after the arguments; it is not one of them.
+    let args: Vec<String> = std::env::args().filter(|a| a != "--bench").collect();
     let mut bytes = Vec::new();
     std::fs::File::open(&args[1])?.read_to_end(&mut bytes)?;
     let reps: usize = args.get(2).map(|s| s.parse()).transpose()?.unwrap_or(5);

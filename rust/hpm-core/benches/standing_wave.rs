@@ -1,9 +1,11 @@
-//! Quick driver: `cargo run --release --example standing_wave -- DX DT T_END [SUPPORT] [KERNEL]`.
+//! Quick driver: `cargo bench -p hpm-core --bench standing_wave -- DX DT T_END [SUPPORT]
+//! [KERNEL]`.
 use hpm_core::scenes::StandingWave;
 use hpm_core::{Config, KernelKind, Simulation, Vector};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let args: Vec<String> = std::env::args().collect();
+    // `cargo bench` passes `--bench` after the arguments; it is not one of them.
+    let args: Vec<String> = std::env::args().filter(|a| a != "--bench").collect();
     let dx: f64 = args.get(1).map(|s| s.parse()).transpose()?.unwrap_or(0.04);
     let dt: f64 = args.get(2).map(|s| s.parse()).transpose()?.unwrap_or(1e-3);
     let t_end: f64 = args.get(3).map(|s| s.parse()).transpose()?.unwrap_or(1.0);

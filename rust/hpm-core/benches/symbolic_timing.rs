@@ -1,5 +1,6 @@
-//! The symbolic analyses of the paper's case as the engine times them: `cargo run --release
-//! --example symbolic_timing -- [THREADS] [STEPS]` (the `wave` run of `trajectories.rs`:
+//! The symbolic analyses of the paper's case as the engine times them: `cargo bench -p
+//! hpm-core --bench symbolic_timing -- [THREADS] [STEPS]` (the `wave` run of the
+//! `trajectories` example:
 //! dx 0.01, dt 1e-3, support 2.5, planar bottom wall, single-precision factor; defaults 2
 //! threads, 100 steps). Prints the number of symbolic analyses, their mean wall time (the
 //! phase timer `symbolic_analysis`: the pattern, the ordering and `Cholesky::analyse`), and
@@ -8,7 +9,8 @@ use hpm_core::scenes::StandingWave;
 use hpm_core::{Config, Kind, Simulation, Vector};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let args: Vec<String> = std::env::args().collect();
+    // `cargo bench` passes `--bench` after the arguments; it is not one of them.
+    let args: Vec<String> = std::env::args().filter(|a| a != "--bench").collect();
     let threads: usize = args.get(1).map(|s| s.parse()).transpose()?.unwrap_or(2);
     let steps: u64 = args.get(2).map(|s| s.parse()).transpose()?.unwrap_or(100);
     let scene = StandingWave {
