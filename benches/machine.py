@@ -1,9 +1,15 @@
-"""The machine and the commit a benchmark ran on, for its tables (shared by the bench scripts)."""
+"""The machine and the commit a benchmark ran on, for its tables (shared by the bench scripts,
+which put ``benches/`` on their import path), and the provenance file of a stored run."""
 
 from __future__ import annotations
 
+import datetime
+import json
+import os
 import platform
+import shlex
 import subprocess
+import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -36,3 +42,38 @@ def commit() -> str:
         return head + ("-dirty" if dirty else "")
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
+
+
+def cores() -> int:
+    """The logical CPUs of this machine."""
+    return os.cpu_count() or 0
+
+
+def provenance(command: list[str]) -> dict[str, object]:
+    """What ``docs/results.md`` names for a stored run: its command, commit, CPU and date."""
+    return {
+        "command": " ".join(shlex.quote(a) for a in command),
+        "commit": commit(),
+        "cpu": cpu_model(),
+        "cores": cores(),
+        "date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d"),
+    }
+
+
+def main(argv: list[str]) -> int:
+    """``python benches/machine.py OUT_FOLDER -- COMMAND ...``: runs COMMAND, then writes
+    ``OUT_FOLDER/provenance.json`` (command, commit, CPU, cores, date) beside the run's own
+    ``summary.json``, where ``benches/record.py`` reads it."""
+    if len(argv) < 3 or argv[1] != "--":
+        print(main.__doc__, file=sys.stderr)
+        return 2
+    out, command = Path(argv[0]), argv[2:]
+    stamp = provenance(command)
+    rc = subprocess.run(command, cwd=ROOT, check=False).returncode
+    if rc == 0:
+        (ROOT / out / "provenance.json").write_text(json.dumps(stamp, indent=1) + "\n")
+    return rc
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

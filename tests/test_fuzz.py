@@ -7,7 +7,7 @@ simulation.
 
 The CI runs 150 examples of each API property and 2,000 mangled scene files;
 ``HPM_FUZZ_EXAMPLES=3400`` and ``HPM_FUZZ_SCENES=…`` run the campaigns
-(``benches/fuzz_files.sh``, ``docs/robustness.md``).
+(``benches/stability/fuzz_files.sh``, ``docs/robustness.md``).
 """
 
 from __future__ import annotations

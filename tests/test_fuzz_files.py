@@ -4,7 +4,7 @@ must either continue (exit 0) or refuse with one ``hpm-rs: error:`` line (exit 2
 raise, crash, hang or write outside the run folder.
 
 The CI runs 2,000 examples; ``HPM_FUZZ_FILES=20000`` runs the campaign
-(``benches/fuzz_files.sh``).
+(``benches/stability/fuzz_files.sh``).
 """
 
 from __future__ import annotations

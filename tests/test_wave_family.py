@@ -1,6 +1,6 @@
 """The standing wave on a family of waves (issue 32): the tabulated fully nonlinear
 solutions of ``hpm_rs.analysis.theory.REFERENCES``, the summary's ``nonlinear`` entry for
-each of them, and one of them run through the run loop (``benches/wave_family.py`` runs the
+each of them, and one of them run through the run loop (``benches/accuracy/wave_family.py`` runs the
 whole family).
 
 The theory tests are pure Python; the last two need the extension."""
@@ -59,7 +59,7 @@ def test_the_cases_differ_and_the_default_is_the_papers() -> None:
 @pytest.mark.parametrize(
     ("amp", "h", "lam"),
     [
-        (0.01, 1.0, 2.0),  # the small wave of benches/wave_family.py: second order only
+        (0.01, 1.0, 2.0),  # the small wave of benches/accuracy/wave_family.py: second order only
         (0.05, 1.0, 2.0),
         (0.1, 0.75, 2.0),
         (0.075, 1.0, 2.0),

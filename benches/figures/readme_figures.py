@@ -10,7 +10,7 @@
   thin-plate period, the rings' velocities, the spinning square's angular momentum, the
   incompressible block's width.
 
-    python benches/readme_figures.py [--peer-only | --solids-only]
+    python benches/figures/readme_figures.py [--peer-only | --solids-only]
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ import numpy as np
 from hpm_rs.analysis import theory
 from matplotlib.figure import Figure
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 FIGURES = ROOT / "docs" / "figures"
 HPM = ROOT / "benches/results/standing-wave-dx0.01/timeseries.csv"
 PEER = ROOT / "benches/results/peer-idle/splishsplash-dx0.01-dtmax0.001/timeseries.csv"

@@ -1,6 +1,6 @@
 """Run time against error (issue 4): a benchmark harness, not a test.
 
-    python benches/harness.py [--preset quick|full] [--t-end 5] [--force] [--plot-only]
+    python benches/accuracy/harness.py [--preset quick|full] [--t-end 5] [--force] [--plot-only]
 
 Sweeps the standing wave one factor at a time around a base configuration: particle
 spacing, time step, kernel and support radius, linear solver, free-surface mode and
@@ -27,7 +27,7 @@ from typing import Any
 
 from hpm_rs import cli
 
-ROOT = Path(__file__).resolve().parent
+ROOT = Path(__file__).resolve().parents[1]  # benches/
 OUT = ROOT / "results" / "harness"
 
 BASE: dict[str, Any] = {

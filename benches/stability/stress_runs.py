@@ -1,7 +1,7 @@
 """Violent and long runs (issue 5): a benchmark script, not a test. Prints a table and
 writes ``benches/results/stress/stress_runs.json``.
 
-    python benches/stress_runs.py [--quick] [--only NAME ...]
+    python benches/stability/stress_runs.py [--quick] [--only NAME ...]
 
 * ``wave-50s``: the standing wave for 50 s at dx 0.04 m, dt 2e-3 s: energy slope and spread
   relative to the wave energy, residuals, Newton iterations;
@@ -27,7 +27,7 @@ from hpm_rs import _core, cli, scenes
 from hpm_rs.run import stress
 from hpm_rs.util import describe, jsonable
 
-OUT = Path(__file__).resolve().parent / "results" / "stress"
+OUT = Path(__file__).resolve().parents[1] / "results" / "stress"
 
 
 def _params(spec: scenes.SceneSpec, argv: list[str]) -> dict[str, Any]:

@@ -1,6 +1,6 @@
 """The hydrostatic tank: pressure against ρ g depth, point by point (issue 32).
 
-    python benches/hydrostatic.py [--dxs 0.04,0.02] [--presets accurate,paper] [--steps 200]
+    python benches/accuracy/hydrostatic.py [--dxs 0.04,0.02] [--presets accurate,paper] [--steps 200]
 
 The standing-wave tank (depth 1 m, width 2 m, periodic in x, planar bottom) with a flat
 surface (``--amplitude 0``), built as ``hpm-rs run standing-wave --amplitude 0 --dx DX

@@ -1,7 +1,7 @@
 """Cost per step against particle count, and the speed-up from a second thread (issue 4):
 a benchmark script, not a test.
 
-    python benches/scaling.py [--dxs 0.02,0.01,0.005,0.0025] [--rebuilds 2] [--steps 6]
+    python benches/speed/scaling.py [--dxs 0.02,0.01,0.005,0.0025] [--rebuilds 2] [--steps 6]
 
 For each spacing it builds the paper's standing wave (2D, dt = 0.1·dx s, i.e. the paper's
 1e-3 s at dx 0.01 and the same dt/dx elsewhere, as in the harness), takes ``warmup``
@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 from hpm_rs.scenes import standing_wave_simulation
 
-OUT = Path(__file__).resolve().parent / "results" / "scaling"
+OUT = Path(__file__).resolve().parents[1] / "results" / "scaling"
 
 
 MAX_STEPS = 400

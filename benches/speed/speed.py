@@ -1,14 +1,14 @@
 """Milliseconds per step, phase by phase, of the paper's standing wave (issue 30).
 
-    python benches/speed.py [--steps 200] [--threads 2] [--dx 0.01] [--preset paper]
+    python benches/speed/speed.py [--steps 200] [--threads 2] [--dx 0.01] [--preset paper]
                             [--call 10] [--tolerance T] [--skin S] [--cholmod]
-                            [--csv benches/speed.csv]
+                            [--csv benches/results/speed/speed.csv]
 
 Builds the scene as ``hpm-rs run standing-wave --lattice square`` does (its defaults, or
 ``--preset``; the relaxed start of the accurate preset is a set-up cost, left out), steps it ``--steps`` steps from the start in calls of ``--call`` (the list rebuilds, the
 symbolic analyses and the first factor are all inside the window), and prints the wall
 time per step beside the core's own phase timers, the Newton iterations and the linear
-solves per step. With ``--cholmod`` (needs ``scikit-sparse``, see ``docs/results.md``) it
+solves per step. With ``--cholmod`` (needs ``scikit-sparse``, see ``benches/README.md``) it
 also factors the run's last Newton matrix with CHOLMOD (supernodal, ``nesdis``, double
 precision; best of 3) as the yardstick. Appends one row to the CSV with the date, the
 commit, the CPU model and its cores, and the thread count.
@@ -20,6 +20,7 @@ import argparse
 import csv
 import datetime
 import os
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -27,9 +28,11 @@ from typing import Any
 import numpy as np
 from hpm_rs import scenes
 from hpm_rs.run.runner import scene_parameters
+
+BENCHES = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(BENCHES))  # benches/machine.py
 from machine import commit, cpu_model
 
-HERE = Path(__file__).resolve().parent
 PHASES = (
     "neighbor_search",
     "symbolic_analysis",
@@ -72,7 +75,7 @@ def main() -> None:
     )
     ap.add_argument("--skin", type=float, default=None, help="Verlet skin (the default's)")
     ap.add_argument("--cholmod", action="store_true")
-    ap.add_argument("--csv", default=str(HERE / "speed.csv"))
+    ap.add_argument("--csv", default=str(BENCHES / "results" / "speed" / "speed.csv"))
     args = ap.parse_args()
 
     # The scene's parameters as `hpm-rs run standing-wave` resolves them (its preset, its

@@ -2,8 +2,8 @@
 restitution, energy error, hourglass energy and the RMS non-affine residual
 |x_ij - F_i X_ij| / |X_ij| over reference pairs (docs/solids.md).
 
-    python benches/solids_hourglass.py oscillating-plate dx=0.0033333333333333335
-    python benches/solids_hourglass.py colliding-rings dx=0.002
+    python benches/solids/hourglass.py oscillating-plate dx=0.0033333333333333335
+    python benches/solids/hourglass.py colliding-rings dx=0.002
 """
 
 from __future__ import annotations

@@ -2,7 +2,7 @@
 
 A benchmark script (not a test); prints a Markdown table.
 
-    python benches/still_water.py [--dx 0.04] [--t-end 0.6]
+    python benches/stability/still_water.py [--dx 0.04] [--t-end 0.6]
 
 The standing-wave tank (depth 1 m, width 2 m, periodic in x, planar bottom wall) at rest with
 a flat surface, for several kernels and supports. The square lattice is an exact

@@ -1,7 +1,7 @@
 """The standing wave on a family of waves, not one case (issue 32): a benchmark script, not
 part of the test suite.
 
-    python benches/wave_family.py [--dxs 0.04,0.02] [--preset paper|accurate]
+    python benches/accuracy/wave_family.py [--dxs 0.04,0.02] [--preset paper|accurate]
                                   [--t-end 3.4] [--threads 1] [--no-small]
                                   [--out benches/results/wave_family]
 
@@ -36,9 +36,11 @@ from typing import Any, NamedTuple
 import hpm_rs
 from hpm_rs.analysis import theory
 from hpm_rs.scenes.standing_wave import PRESETS, RMS_WINDOWS
+
+BENCHES = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(BENCHES))  # benches/machine.py
 from machine import commit
 
-HERE = Path(__file__).resolve().parent
 WINDOW = f"0-{RMS_WINDOWS[0]:g}s"
 """The summary's first RMS window (0–3.4 s), clipped there to the run's end."""
 KEY = ("dx", "amplitude", "depth", "preset", "t_end")
@@ -114,7 +116,7 @@ def run_case(
 def shown(path: Path) -> str:
     """``path`` relative to the repository when it lies inside it."""
     try:
-        return str(path.resolve().relative_to(HERE.parent))
+        return str(path.resolve().relative_to(BENCHES.parent))
     except ValueError:
         return str(path)
 
@@ -175,7 +177,7 @@ def main() -> None:
     ap.add_argument("--t-end", type=float, default=3.4, help="simulated seconds (3.4)")
     ap.add_argument("--threads", type=int, default=1, help="worker threads per run (1)")
     ap.add_argument("--no-small", action="store_true", help="skip the A = 0.01 m wave")
-    ap.add_argument("--out", type=Path, default=HERE / "results" / "wave_family")
+    ap.add_argument("--out", type=Path, default=BENCHES / "results" / "wave_family")
     args = ap.parse_args()
     dxs = [float(v) for v in args.dxs.split(",") if v.strip()]
 

@@ -1,7 +1,8 @@
-"""Exports the Newton matrix of the paper's standing wave for ``examples/ordering_study.rs``.
+"""Exports the Newton matrix of the paper's standing wave for the cargo benches ``ordering_study`` and
+``analysis_timing`` (``rust/hpm-core/benches/``).
 
-    python benches/ordering_study.py [--dx 0.01] [--support 2.5] [--steps 20] [--out FILE]
-    cargo run --release --example ordering_study -- FILE [REPS]
+    python benches/speed/newton_matrix.py [--dx 0.01] [--support 2.5] [--steps 20] [--out FILE]
+    cargo bench -p hpm-core --bench ordering_study -- FILE [REPS]
 
 Steps the scene (square lattice, 2 threads) and writes ``n, nnz, dim`` (u64), the full
 symmetric CSR arrays of ``Simulation.newton_matrix()`` (``indptr``, ``indices`` as u64,

@@ -1,6 +1,6 @@
 """What the standing wave's error at the centre is made of, period by period.
 
-    python benches/error_parts.py RUN_FOLDER [RUN_FOLDER ...] [--t-max 3.4]
+    python benches/accuracy/error_parts.py RUN_FOLDER [RUN_FOLDER ...] [--t-max 3.4]
 
 For each run folder of ``hpm-rs run standing-wave`` (its ``timeseries.csv`` and
 ``summary.json``), the error ``e(t) = η_centre(t) − η_truth(t)`` (the fully nonlinear
