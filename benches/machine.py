@@ -62,14 +62,19 @@ def provenance(command: list[str]) -> dict[str, object]:
 
 def main(argv: list[str]) -> int:
     """``python benches/machine.py OUT_FOLDER -- COMMAND ...``: runs COMMAND, then writes
-    ``OUT_FOLDER/provenance.json`` (command, commit, CPU, cores, date) beside the run's own
+    ``OUT_FOLDER/provenance.json`` (command, commit, CPU, cores, date, the load average
+    before and after) beside the run's own
     ``summary.json``, where ``benches/record.py`` reads it."""
     if len(argv) < 3 or argv[1] != "--":
         print(main.__doc__, file=sys.stderr)
         return 2
     out, command = Path(argv[0]), argv[2:]
     stamp = provenance(command)
+    before = os.getloadavg()[0]
     rc = subprocess.run(command, cwd=ROOT, check=False).returncode
+    # The 1-minute load average before and after: above the run's own threads, other work
+    # shared the cores and the wall times are upper bounds.
+    stamp["load_average"] = [round(before, 2), round(os.getloadavg()[0], 2)]
     if rc == 0:
         (ROOT / out / "provenance.json").write_text(json.dumps(stamp, indent=1) + "\n")
     return rc

@@ -1,7 +1,7 @@
 """The standing wave on a family of waves (issue 32): the tabulated fully nonlinear
 solutions of ``hpm_rs.analysis.theory.REFERENCES``, the summary's ``nonlinear`` entry for
-each of them, and one of them run through the run loop (``benches/accuracy/wave_family.py`` runs the
-whole family).
+each of them, and one of them run through the run loop
+(``benches/accuracy/wave_family.py`` runs the whole family).
 
 The theory tests are pure Python; the last two need the extension."""
 
