@@ -1,5 +1,5 @@
 //! Times the symbolic analysis of an exported Newton matrix: `cargo bench -p hpm-core --bench
-//! analysis_timing -- FILE [REPS]`, FILE as written by `benches/ordering_study.py` (see
+//! analysis_timing -- FILE [REPS]`, FILE as written by `benches/speed/newton_matrix.py` (see
 //! `ordering_study.rs`). Prints the best and the median of REPS calls of the geometric
 //! nested dissection, of `Cholesky::analyse` on its order and, inside it, of faer's symbolic
 //! factorisation and `TreeSolve::new` (the rest is the scatter map and the buffers), on the

@@ -1,8 +1,8 @@
 //! Fill-reducing orderings of an exported Newton matrix compared: `cargo bench -p hpm-core
 //! --bench ordering_study -- FILE [REPS]`. FILE holds `n, nnz, dim` (u64), the full
 //! symmetric CSR `indptr, indices` (u64) and `data` (f64), then the positions (f64, n × dim),
-//! as written by `benches/ordering_study.py`. Prints, per ordering, the factor's entries, its
-//! flops and the single-precision factorisation time (best and median of REPS) on the
+//! as written by `benches/speed/newton_matrix.py`. Prints, per ordering, the factor's entries,
+//! its flops and the single-precision factorisation time (best and median of REPS) on the
 //! threads of rayon's global pool.
 use faer::Par;
 use hpm_core::geometry::ordering::nested_dissection;
