@@ -1,5 +1,5 @@
-"""Exports the Newton matrix of the paper's standing wave for the cargo benches ``ordering_study`` and
-``analysis_timing`` (``rust/hpm-core/benches/``).
+"""Exports the Newton matrix of the paper's standing wave for the cargo benches
+``ordering_study`` and ``analysis_timing`` (``rust/hpm-core/benches/``).
 
     python benches/speed/newton_matrix.py [--dx 0.01] [--support 2.5] [--steps 20] [--out FILE]
     cargo bench -p hpm-core --bench ordering_study -- FILE [REPS]
