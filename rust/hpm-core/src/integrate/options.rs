@@ -63,7 +63,7 @@ pub struct StepOptions {
     /// Skip the momentum projection on the steps of an `advance(n)` before its last (the
     /// SHAKE form: the same positions, fewer solves); not where the projection may change
     /// a unilateral active set. Off by default: the skipped steps' energies and momenta
-    /// are not measured, and its gain is measured in `docs/results.md`.
+    /// are not measured (`benches/README.md` says why it stays off).
     pub defer_projection: bool,
 }
 
