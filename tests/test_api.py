@@ -11,7 +11,24 @@ import hpm_rs
 import numpy as np
 import pytest
 from hpm_rs import _core
+from hpm_rs.geometry import standing_wave_lattice
+from hpm_rs.options import FluidOptions
 from hpm_rs.scenes import standing_wave_simulation
+
+KEYWORDS = (
+    *("dt", "spacing", "box_lo", "box_hi", "periodic", "gravity", "volumes", "planar_walls"),
+    "threads",
+)
+"""The keywords of ``_core.Simulation`` besides its arrays and ``options``."""
+
+
+def _raw(**fields: object) -> FluidOptions:
+    """Fluid options with ``fields`` set past the dataclass's own checks: what reaches the
+    core is checked there too (the core reads any object by its fields' names)."""
+    options = FluidOptions()
+    for name, value in fields.items():
+        object.__setattr__(options, name, value)
+    return options
 
 
 def _drop(n: int = 5, dx: float = 0.1) -> dict[str, np.ndarray]:
@@ -29,16 +46,21 @@ def _drop(n: int = 5, dx: float = 0.1) -> dict[str, np.ndarray]:
 
 
 def _make(**over: object) -> _core.Simulation:
+    """The drop with the arrays, keywords and options fields (unchecked, :func:`_raw`) of
+    ``over`` replaced."""
     d = _drop()
     kw: dict[str, object] = {"dt": 1e-3, "spacing": 0.1}
     d.update({k: v for k, v in over.items() if k in d})  # type: ignore[misc]
-    kw.update({k: v for k, v in over.items() if k not in d})
-    return _core.Simulation(d["positions"], d["velocities"], d["masses"], d["kinds"], **kw)
+    kw.update({k: v for k, v in over.items() if k in KEYWORDS})
+    fields = {k: v for k, v in over.items() if k not in d and k not in KEYWORDS}
+    return _core.Simulation(
+        d["positions"], d["velocities"], d["masses"], d["kinds"], **kw, options=_raw(**fields)
+    )
 
 
 def test_step_conserves_momentum_and_reports_diagnostics() -> None:
     # Every step's momenta projected, so every step's diagnostics measured.
-    sim = _make(threads=2, defer_projection=False)
+    sim = _make(threads=2, projection="every-step")
     sim.step(20)
     assert sim.step_count == 20
     assert sim.time == pytest.approx(0.02)
@@ -120,6 +142,92 @@ def test_bad_parameters_raise_value_error(over: dict[str, object], fragment: str
         _make(**over)
 
 
+def test_an_options_field_the_core_cannot_read_is_named() -> None:
+    # The core reads the options object field by field: a value of the wrong type, or an
+    # object without the field, fails naming it (with the error's own type).
+    with pytest.raises(TypeError, match="options.support"):
+        _make(support="wide")
+    with pytest.raises(OverflowError, match="options.max_newton"):
+        _make(max_newton=-1)
+    with pytest.raises(ValueError, match="options.solve_precision: must be .*half"):
+        _make(solve_precision="half")
+    with pytest.raises(ValueError, match="options.projection"):
+        _make(projection="sometimes")
+    d = _drop()
+
+    class Partial:
+        kernel = "quintic"
+
+    with pytest.raises(AttributeError, match="options.free_surface"):
+        _core.Simulation(
+            d["positions"], d["velocities"], d["masses"], d["kinds"], dt=1e-3, spacing=0.1,
+            options=Partial(),
+        )  # fmt: skip
+
+
+def test_the_options_reach_the_core_as_given() -> None:
+    # Every FluidOptions field away from its default reaches the core's Config: info()
+    # shows each under its field's name.
+    away = {
+        "free_surface": "unilateral",
+        "kernel": "quintic",
+        "support": 3.0,
+        "rest_density": 1100.0,
+        "core_radius": 0.3,
+        "core_pressure": 10.0,
+        "core_shape": "smooth",
+        "linear_solver": "cg",
+        "ordering": "amd",
+        "integrator": "yoshida4",
+        "tolerance": 1e-9,
+        "max_newton": 7,
+        "symbolic_reuse": 3,
+        "solve_precision": "single",
+        "refactor_newton": 2,
+        "projection": "deferred",
+        "skin": 0.2,
+    }
+    defaults = FluidOptions()
+    assert set(away) == set(defaults.__dataclass_fields__)
+    for name, value in away.items():
+        assert getattr(defaults, name) != value, name
+    d = _drop()
+    info = _core.Simulation(
+        d["positions"], d["velocities"], d["masses"], d["kinds"], dt=1e-3, spacing=0.1,
+        options=FluidOptions(**away),
+    ).info()  # fmt: skip
+    for name, value in away.items():
+        assert info[name] == value, name
+    assert (info["single_precision_solves"], info["single_precision_factor"]) == (True, False)
+    assert info["defer_projection"] is True
+
+
+def test_the_elastic_simulation_reads_its_options_by_name() -> None:
+    # ElasticOptions crosses the same way: every field reaches the core's SolverOptions,
+    # and a field the core cannot read is named.
+    from hpm_rs import solids
+    from hpm_rs.options import ElasticOptions
+
+    body = solids.rectangle((0.0, 0.0), (0.04, 0.04), 0.01)
+    away = {
+        "integrator": "yoshida4",
+        "tolerance": 1e-9,
+        "max_newton": 9,
+        "exact_newton_after": 3,
+        "anderson": 2,
+        "projection": "deferred",
+    }
+    assert set(away) == set(ElasticOptions.__dataclass_fields__)
+    info = solids.simulation(body, dt=1e-5, options=ElasticOptions(**away)).info()
+    for name, value in away.items():
+        assert info[name] == value, name
+    assert info["defer_projection"] is True
+    bad = ElasticOptions()
+    object.__setattr__(bad, "anderson", "four")
+    with pytest.raises(TypeError, match="options.anderson"):
+        solids.simulation(body, dt=1e-5, options=bad)
+
+
 def test_bad_arrays_raise_value_error() -> None:
     d = _drop()
     bad = d["positions"].copy()
@@ -154,7 +262,8 @@ def test_bad_arrays_raise_value_error() -> None:
 
 def _coarse_wave(positions: np.ndarray | None = None, **options: Any) -> _core.Simulation:
     """The coarse standing wave (dx 0.1, planar bottom wall at y = -1) rebuilt through the
-    constructor, with ``positions`` (default: the scene's) and extra ``options``."""
+    constructor, with ``positions`` (default: the scene's) and the options fields
+    ``options``."""
     sim = standing_wave_simulation(spacing=0.1, dt=4e-3)
     q = np.asarray(sim.positions) if positions is None else positions
     return _core.Simulation(
@@ -169,7 +278,7 @@ def _coarse_wave(positions: np.ndarray | None = None, **options: Any) -> _core.S
         periodic=[True, False],
         gravity=[0.0, -9.81],
         planar_walls=[(1, -1.0, -1, 3)],
-        **options,
+        options=FluidOptions(**options),
     )
 
 
@@ -460,40 +569,33 @@ def _splash(single_precision_factor: bool) -> _core.Simulation:
     """The coarse tank (dx 0.05, support 4, core 250 Pa) with 3 m/s random velocities:
     within a few steps particles collide and splash, and a step's Newton iteration fails."""
     dx, depth, support = 0.05, 1.0, 4.0
-    scene = _core.standing_wave(
-        dim=2,
-        spacing=dx,
-        amplitude=0.1,
-        depth=depth,
-        wavelength=2.0,
-        density=1000.0,
-        wall_layers=4,
-        slab_layers=8,
-    )
-    fluid = np.asarray(scene["kinds"]) == 0
+    scene = standing_wave_lattice(2, dx, 0.1, depth, 2.0, 1000.0, wall_layers=4).particles
+    fluid = scene.kinds == 0
     rng = np.random.default_rng(3)
-    pos = np.array(scene["positions"])[fluid]
+    pos = np.array(scene.positions)[fluid]
     pos += 0.1 * dx * rng.uniform(-1.0, 1.0, pos.shape)
     pos[:, 1] = np.maximum(pos[:, 1], -depth + 0.3 * dx)
     vel = 3.0 * rng.standard_normal(pos.shape)
     return _core.Simulation(
         pos,
         vel,
-        np.asarray(scene["masses"])[fluid],
-        np.asarray(scene["kinds"])[fluid],
+        scene.masses[fluid],
+        scene.kinds[fluid],
         dt=1e-3,
         spacing=dx,
         box_lo=[-1.0, -depth - 10 * dx],
         box_hi=[1.0, 1.0],
         periodic=[True, False],
         gravity=[0.0, -9.81],
-        support=support,
-        skin=0.15,
         threads=2,
         planar_walls=[(1, -depth, -1, 4)],
-        core_radius=0.5,
-        core_pressure=250.0,
-        single_precision_factor=single_precision_factor,
+        options=FluidOptions(
+            support=support,
+            skin=0.15,
+            core_radius=0.5,
+            core_pressure=250.0,
+            solve_precision="single-factor" if single_precision_factor else "single",
+        ),
     )
 
 
@@ -549,9 +651,9 @@ def test_solve_precision_and_symbolic_reuse_change_the_cost_not_the_trajectory()
             d["kinds"],
             dt=1e-3,
             spacing=0.1,
-            skin=0.05,
-            single_precision_solves=single,
-            symbolic_reuse=reuse,
+            options=FluidOptions(
+                skin=0.05, solve_precision="single" if single else "double", symbolic_reuse=reuse
+            ),
         )
         sim.step(30)
         info = sim.info()
@@ -632,11 +734,19 @@ def test_every_front_takes_the_cores_one_set_of_solver_defaults() -> None:
     core = _core.solver_defaults()
     assert core["single_precision_factor"] is True and core["tolerance"] == 1e-10
     d = FluidOptions()
-    for key in ("tolerance", "integrator", "ordering", "linear_solver"):
-        assert getattr(d, key) == core[key], key
+    # The defaults are the core's, field by field (``fluid_defaults`` writes its Config::new
+    # under the fields' names), and the elastic solver's are the same SolverOptions.
+    kw = options.to_params(d)
+    assert kw == _core.fluid_defaults()
+    for key in ("tolerance", "integrator", "ordering", "linear_solver", "max_newton"):
+        assert kw[key] == core[key], key
     assert d.symbolic_reuse == core["symbolic_reuse"]
     assert d.refactor_newton == core["refactor_newton"]
-    kw = d.core_kwargs()
+    assert d.solve_precision == "single-factor" and d.projection == "every-step"
+    assert options.to_params(options.ElasticOptions()) == _core.elastic_defaults()
+    for key in ("tolerance", "integrator", "max_newton", "anderson", "exact_newton_after"):
+        assert _core.elastic_defaults()[key] == core[key], key
+    # A simulation built without options runs with them, and shows them under their names.
     bare = _core.Simulation(
         np.array([[0.0, 0.0], [0.05, 0.0]]),
         np.zeros((2, 2)),
@@ -645,19 +755,9 @@ def test_every_front_takes_the_cores_one_set_of_solver_defaults() -> None:
         dt=1e-3,
         spacing=0.05,
     ).info()
-    for key in (
-        "kernel",
-        "support",
-        "free_surface",
-        "skin",
-        "core_radius",
-        "core_pressure",
-        "core_shape",
-        "tolerance",
-        "single_precision_factor",
-        "single_precision_solves",
-    ):
-        assert bare[key] == kw[key], key
+    for key, value in kw.items():
+        assert bare[key] == value, key
+    assert bare["single_precision_factor"] is True and bare["single_precision_solves"] is True
     # The command line: each fluid scene's flags at their defaults are FluidOptions with the
     # runs' shared overrides (the Newton tolerance from the energy budget), the scene's
     # declared overrides and its default preset's support and core, and nothing else.
@@ -678,7 +778,7 @@ def test_every_front_takes_the_cores_one_set_of_solver_defaults() -> None:
     # The builders run with the core's options and the scene's own overrides (the preset
     # and the runs' tolerance are the command line's).
     info = scenes.standing_wave_simulation(spacing=0.1, dt=2e-3).info()
-    for key in ("tolerance", "single_precision_factor", "kernel", "support"):
+    for key in ("tolerance", "solve_precision", "kernel", "support"):
         assert info[key] == kw[key], key
     assert info["skin"] == standing_wave.DEFAULTS["skin"]
     dam = scenes.dam_break_simulation(width=0.1, spacing=0.05).info()

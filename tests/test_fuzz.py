@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 import pytest
 from hpm_rs import SimulationError, _core
+from hpm_rs.options import FluidOptions
 from hpm_rs.scenes import standing_wave_simulation
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
@@ -33,6 +34,25 @@ FUZZ = settings(
     derandomize=EXAMPLES <= 150,  # CI: the same examples every run
 )
 CLEAR = (ValueError, TypeError, OverflowError, SimulationError)
+
+KEYWORDS = frozenset(
+    {"dt", "spacing", "box_lo", "box_hi", "periodic", "gravity", "volumes", "planar_walls"}
+    | {"threads"}
+)
+"""The keywords of ``_core.Simulation`` besides its arrays and ``options``; a scene's other
+keywords are fields of its options."""
+
+
+def _simulation(args: tuple[Any, ...], kw: dict[str, Any]) -> _core.Simulation:
+    """``_core.Simulation(*args)`` with the keywords of ``kw``, and its other entries as the
+    fields of the options, set past the dataclass's own checks: the core checks what it
+    reads by itself."""
+    options = FluidOptions()
+    for name, value in kw.items():
+        if name not in KEYWORDS:
+            object.__setattr__(options, name, value)
+    keywords = {k: v for k, v in kw.items() if k in KEYWORDS}
+    return _core.Simulation(*args, **keywords, options=options)
 
 WEIRD_FLOATS = st.one_of(
     st.floats(allow_nan=True, allow_infinity=True),
@@ -164,7 +184,7 @@ def _exercise(sim: _core.Simulation) -> None:
 
 def _construct_and_step(scene: dict[str, Any]) -> str:
     try:
-        sim = _core.Simulation(*scene["args"], **scene["kw"])
+        sim = _simulation(scene["args"], scene["kw"])
     except CLEAR as exc:
         event(f"refused: {type(exc).__name__}")
         assert str(exc), "an exception without a message"
@@ -239,8 +259,9 @@ def _degenerate_lattice(case: dict[str, Any]) -> str:
             dt=case["dt"],
             spacing=0.1,
             gravity=case["gravity"],
-            free_surface=case["free_surface"],
-            linear_solver=case["linear_solver"],
+            options=FluidOptions(
+                free_surface=case["free_surface"], linear_solver=case["linear_solver"]
+            ),
             threads=1,
         )
     except CLEAR as exc:

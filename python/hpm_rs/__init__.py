@@ -5,7 +5,8 @@ Python front.
 * :class:`Simulation` — the particle fluid advanced by RATTLE (compiled extension);
 * :class:`ElasticSimulation` — hyperelastic particle solids (Verlet / RATTLE);
 * :mod:`hpm_rs.options` — every shared option and its one default
-  (:class:`~hpm_rs.options.FluidOptions`, :class:`~hpm_rs.options.RunOptions`);
+  (:class:`~hpm_rs.options.FluidOptions`, :class:`~hpm_rs.options.ElasticOptions`: the
+  simulations' ``options``; :class:`~hpm_rs.options.RunOptions`);
 * :mod:`hpm_rs.scenes` — the built-in scenes and their builders
   (``standing_wave_simulation``, ``dam_break_simulation``, …), the one registry
   ``SCENES`` and scene files (``load_scene``);
@@ -26,15 +27,15 @@ from ._core import (  # noqa: I001
     SimulationError,
     SolverError,
     __version__,
-    standing_wave,
 )
 from . import analysis, options, scenes, solids
 from .io.frames import RunData, load
-from .options import FluidOptions, RunOptions
+from .options import ElasticOptions, FluidOptions, RunOptions
 from .run.runner import RunFailed, run_scene
 
 __all__ = [
     "ConvergenceError",
+    "ElasticOptions",
     "ElasticSimulation",
     "FluidOptions",
     "NonFiniteError",
@@ -51,5 +52,4 @@ __all__ = [
     "run_scene",
     "scenes",
     "solids",
-    "standing_wave",
 ]

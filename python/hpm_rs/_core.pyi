@@ -5,6 +5,8 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .options import ElasticOptions, FluidOptions
+
 __version__: str
 
 class SimulationError(RuntimeError):
@@ -28,33 +30,11 @@ class Simulation:
     layers of wall particles smeared uniformly along the other axes (side -1: the wall lies
     at coordinates below ``position``, +1: above), so the tangential momentum is an exact
     symmetry of the discrete Lagrangian.
-    ``core_radius`` (spacings, below 1) and ``core_pressure`` (Pa) switch on a short-range
-    repulsion ``φ(r) = P_c V̄ (1 − r/r_c)⁴`` between particles closer than ``r_c``: a term
-    of ``U(q)`` that stops particle pairing and is inert while particles keep their spacing.
-    ``core_shape="smooth"`` uses ``P_c V̄ (1 − r²/r_c²)⁴`` instead, smooth at ``r = 0``
-    (the default ``"cusp"`` is a cone there, which no step resolves when a pair passes
-    through coincidence; ``docs/method.md``).
-    ``symbolic_reuse``: neighbour-list rebuilds across which the Cholesky factor's pattern
-    and symbolic analysis are kept (0: analyse after every rebuild).
-    ``single_precision_solves``: run the Cholesky solves (Newton directions, projection
-    preconditioner) in single precision on a rounded copy of the factor; the factorisation,
-    residuals and the projection's operator stay in double precision.
-    ``single_precision_factor``: run the Cholesky factorisation itself in single precision
-    (the solves then run in single precision too); a factorisation that meets a
-    non-positive pivot in single precision is redone in double precision (counted in
-    ``info()["single_factor_fallbacks"]``). Residuals, tolerances and the projection's
-    operator stay in double precision.
-    ``refactor_newton``: keep the Cholesky factor across steps until a step needs more
-    Newton iterations than this (or 12 projection iterations, or the factor is 200 steps
-    old); 0 refactorises at ``q^{n+1}`` after every step.
-    ``defer_projection``: within ``step(n)``, skip the momentum projection of the steps
-    before the last (the SHAKE form: RATTLE's positions, fewer solves); the momenta are
-    RATTLE's after every ``step`` call, and the skipped steps' diagnostics hold NaN
-    energies and momenta. Not applied in the unilateral modes.
-    Solver options left as ``None`` take the core's one set of defaults (``info()`` shows
-    them): tolerance 1e-10, max_newton 50, cholesky, nested-dissection, rattle,
-    symbolic_reuse 1, single-precision solves and factorisation, refactor_newton 0 — the
-    same defaults the command line and the elastic simulations use.
+    ``options``: the fluid's physics and solver (free surface, kernel, support, core
+    repulsion, linear solver, precision, projection, …), a
+    :class:`hpm_rs.options.FluidOptions`, whose fields' help says what each does; the core
+    reads it field by field, by name. ``None`` takes the core's defaults, the same as
+    ``FluidOptions()`` (``fluid_defaults()``); ``info()`` shows them.
     """
 
     def __init__(
@@ -70,27 +50,10 @@ class Simulation:
         box_hi: Sequence[float] | None = None,
         periodic: Sequence[bool] | None = None,
         gravity: Sequence[float] | None = None,
-        kernel: str = "wendland_c2",
-        support: float = 2.5,
-        tolerance: float | None = None,
-        max_newton: int | None = None,
-        free_surface: str = "reference",
-        rest_density: float | None = None,
-        linear_solver: str | None = None,
-        skin: float = 0.3,
-        threads: int = 0,
         volumes: ArrayLike | None = None,
         planar_walls: Sequence[tuple[int, float, int, int]] | None = None,
-        integrator: str | None = None,
-        ordering: str | None = None,
-        core_radius: float = 0.0,
-        core_pressure: float = 0.0,
-        core_shape: str = "cusp",
-        symbolic_reuse: int | None = None,
-        single_precision_solves: bool | None = None,
-        single_precision_factor: bool | None = None,
-        refactor_newton: int | None = None,
-        defer_projection: bool | None = None,
+        threads: int = 0,
+        options: FluidOptions | None = None,
     ) -> None: ...
     @property
     def dim(self) -> int: ...
@@ -156,32 +119,30 @@ class Simulation:
     def timers(self) -> dict[str, float]:
         """Accumulated wall time per phase in seconds."""
     def info(self) -> dict[str, object]:
-        """Parameters and counters: dim, spacing, support, support_radius, kernel, dt,
-        tolerance, free_surface, linear_solver, ordering, integrator, core_radius,
-        core_pressure, core_shape, skin, symbolic_reuse, single_precision_solves, single_precision_factor,
-        refactor_newton, threads, gravity, n_particles, n_fluid, neighbor_rebuilds,
+        """Parameters and counters: dim, spacing, dt, support_radius, threads, every
+        ``FluidOptions`` field (free_surface, kernel, support, rest_density, core_radius,
+        core_pressure, core_shape, linear_solver, ordering, integrator, tolerance,
+        max_newton, symbolic_reuse, solve_precision, refactor_newton, projection, skin), the
+        solver's options under the core's names (``solver_defaults()``), gravity,
+        n_particles, n_fluid, neighbor_rebuilds,
         factorizations, single_factorizations, single_factor_fallbacks, double_factor_retries
         (steps redone with a double-precision factor after a Newton failure with a
         single-precision one, since built or loaded), symbolic_analyses,
         matrix_rows, matrix_nnz, factor_nnz, box_lo, box_hi, periodic, and slab_thickness
         (3D slabs)."""
 
-def standing_wave(
-    dim: int = 2,
-    spacing: float = 0.01,
-    amplitude: float = 0.1,
-    depth: float = 1.0,
-    wavelength: float = 2.0,
-    density: float = 1000.0,
-    wall_layers: int = 3,
-    slab_layers: int = 8,
-) -> dict[str, object]:
-    """The paper's standing-wave particle set: keys positions, velocities, masses, kinds,
-    box_lo, box_hi, periodic, spacing."""
-
 def solver_defaults() -> dict[str, object]:
-    """The core's solver options' defaults (``SolverOptions``): the one set every
-    simulation, the command line and the Python helpers take."""
+    """The core's solver options' defaults (``SolverOptions``) under the core's names: the
+    one set every simulation, the command line and the Python helpers take."""
+
+def fluid_defaults() -> dict[str, object]:
+    """The defaults of every ``FluidOptions`` field, from the core (``Config::new``): what
+    a ``Simulation`` without ``options`` runs with."""
+
+def elastic_defaults() -> dict[str, object]:
+    """The defaults of every ``ElasticOptions`` field, from the core
+    (``SolverOptions::default``): what an ``ElasticSimulation`` without ``options`` runs
+    with."""
 
 class ElasticSimulation:
     """Hyperelastic Hamiltonian particle bodies, 2D (plane strain) or 3D.
@@ -195,6 +156,9 @@ class ElasticSimulation:
     move with their initial velocity forever (zero: clamped). ``walls``: ``(normal,
     offset)`` pairs; particles are pushed back into ``normal . x >= offset``.
     ``hourglass``: dimensionless stiffness of the zero-energy-mode energy (0: off).
+    ``options``: the integrator and the Newton iteration, a
+    :class:`hpm_rs.options.ElasticOptions` read field by field, by name; ``None`` takes
+    the core's defaults, the same as ``ElasticOptions()`` (``elastic_defaults()``).
     """
 
     def __init__(
@@ -218,13 +182,8 @@ class ElasticSimulation:
         contact_stiffness: float | None = None,
         contact_distance: float = 1.0,
         walls: Sequence[tuple[Sequence[float], float]] | None = None,
-        tolerance: float | None = None,
-        max_newton: int | None = None,
-        exact_newton_after: int | None = None,
-        integrator: str | None = None,
-        anderson: int | None = None,
-        defer_projection: bool | None = None,
         threads: int = 0,
+        options: ElasticOptions | None = None,
     ) -> None: ...
     @property
     def dim(self) -> int: ...

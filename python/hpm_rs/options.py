@@ -1,18 +1,23 @@
 """One place for every option a run shares, and its default.
 
-* :class:`FluidOptions` — the fluid Lagrangian (free surface, kernel, support, core
-  repulsion) and the constraint solver (linear solver, ordering, integrator, Newton
-  tolerance and the Cholesky factor's cost settings, the Verlet skin). The solver's
-  defaults are the core's own (``hpm_rs._core.solver_defaults()``); the physics defaults
-  are those of :class:`hpm_rs.Simulation`.
+* :class:`FluidOptions` — the fluid Lagrangian (free surface, kernel, support, rest
+  density, core repulsion) and the constraint solver (linear solver, ordering, integrator,
+  Newton tolerance and iteration cap, the Cholesky factor's cost settings, the Verlet
+  skin): the ``options`` of :class:`hpm_rs.Simulation`, which the core reads field by field.
+* :class:`ElasticOptions` — the integrator and Newton iteration of an
+  :class:`hpm_rs.ElasticSimulation` (its ``options``).
 * :class:`RunOptions` — what the run loop needs: time step, end time, sampling, threads,
   checkpoints and particle frames.
 
-Each field carries its help text and choices, and the command-line flags are generated from
-the fields (:func:`add_arguments`), so a default is written once. A scene that wants
-another default (the dam break's unilateral surface) passes it as an override. Parameters
-travel as plain JSON-able dicts (run folders, checkpoints, scene files); :func:`from_params`
-turns such a dict back into checked options.
+The defaults of :class:`FluidOptions` and :class:`ElasticOptions` are the core's own
+(``hpm_rs._core.fluid_defaults()``, ``hpm_rs._core.elastic_defaults()``: the Rust
+``Config::new`` and ``SolverOptions::default``, under these fields' names), so a simulation
+built without options and one built with the defaults are the same. Each field carries its
+help text and choices, and the command-line flags are generated from the fields
+(:func:`add_arguments`), so a default is written once. A scene that wants another default
+(the dam break's unilateral surface) passes it as an override. Parameters travel as plain
+JSON-able dicts (run folders, checkpoints, scene files); :func:`from_params` turns such a
+dict back into checked options.
 """
 
 from __future__ import annotations
@@ -25,7 +30,7 @@ from dataclasses import dataclass, field, fields
 from typing import Any, TypeVar
 
 from . import _core
-from .flags import NON_NEGATIVE, POSITIVE, THREADS, WHOLE, Number
+from .flags import COUNT, NON_NEGATIVE, POSITIVE, THREADS, WHOLE, Number
 
 __all__ = [
     "DEFAULT_PRESET",
@@ -36,6 +41,7 @@ __all__ = [
     "SCENE_OPTIONS",
     "SCENE_TOLERANCE",
     "SOLVE_PRECISIONS",
+    "ElasticOptions",
     "FluidOptions",
     "RunOptions",
     "add_arguments",
@@ -46,13 +52,21 @@ __all__ = [
     "to_params",
 ]
 
-_CORE = _core.solver_defaults()
+_FLUID = _core.fluid_defaults()
+"""The core's defaults of the :class:`FluidOptions` fields (``Config::new``)."""
+_ELASTIC = _core.elastic_defaults()
+"""The core's defaults of the :class:`ElasticOptions` fields (``SolverOptions::default``)."""
 
 FREE_SURFACES = ("reference", "unilateral", "reference-unilateral")
 KERNELS = ("wendland_c2", "wendland_c4", "quintic")
 SOLVE_PRECISIONS = ("double", "single", "single-factor")
 """Values of ``solve_precision``: the precision of the Cholesky solves, and of the
 factorisation too for ``single-factor``."""
+PROJECTIONS = ("deferred", "every-step")
+"""Values of ``projection``: the momentum projection only where a step call ends (the SHAKE
+form), or at every step."""
+INTEGRATORS = ("rattle", "yoshida4")
+"""Values of ``integrator``: RATTLE and its fourth-order Yoshida composition."""
 FRAME_FORMATS = ("vtk", "hdf5")
 
 SCENE_TOLERANCE = 1e-8
@@ -77,8 +91,11 @@ PRESET_FIELDS = ("support", "core_radius", "core_pressure")
 """The :class:`FluidOptions` fields a preset sets (explicit values override it)."""
 
 
-def preset_options(name: str, dx: float, dt: float, density: float = 1000.0) -> dict[str, float]:
-    """The fluid options of preset ``name`` at spacing ``dx`` and step ``dt``.
+def preset_options(
+    name: str, spacing: float, dt: float, density: float = 1000.0
+) -> dict[str, float]:
+    """The fluid options of preset ``name`` at ``spacing`` (dx) and step ``dt``: the one
+    place a preset and the fields it derives (the core pressure) are computed.
 
     ``accurate``: support 4 dx and a core repulsion of radius 0.5 dx whose pressure
     ``ρ (dx/2)² / (100 dt²)`` puts its pair frequency at ``ω·dt ≈ 0.5`` (``ω² = 24 P/(ρ
@@ -88,15 +105,9 @@ def preset_options(name: str, dx: float, dt: float, density: float = 1000.0) -> 
     if name == "paper":
         return {"support": 2.5, "core_radius": 0.0, "core_pressure": 0.0}
     if name == "accurate":
-        pressure = density * (0.5 * dx) ** 2 / (100.0 * dt * dt)
+        pressure = density * (0.5 * spacing) ** 2 / (100.0 * dt * dt)
         return {"support": 4.0, "core_radius": 0.5, "core_pressure": pressure}
     raise ValueError(f"preset must be one of {', '.join(PRESETS)}, got {name!r}")
-
-
-def _precision(defaults: Mapping[str, Any]) -> str:
-    if not defaults["single_precision_solves"]:
-        return "double"
-    return "single-factor" if defaults["single_precision_factor"] else "single"
 
 
 def _opt(
@@ -119,65 +130,80 @@ def _opt(
 class FluidOptions:
     """The fluid Lagrangian and its constraint solver (every fluid scene's shared flags)."""
 
-    free_surface: str = _opt("reference", "free-surface treatment", choices=FREE_SURFACES)
-    kernel: str = _opt("wendland_c2", "smoothing kernel", choices=KERNELS)
-    support: float = _opt(2.5, "kernel support radius in spacings", check=POSITIVE)
+    free_surface: str = _opt(
+        _FLUID["free_surface"], "free-surface treatment", choices=FREE_SURFACES
+    )
+    kernel: str = _opt(_FLUID["kernel"], "smoothing kernel", choices=KERNELS)
+    support: float = _opt(_FLUID["support"], "kernel support radius in spacings", check=POSITIVE)
+    rest_density: float | None = _opt(
+        _FLUID["rest_density"],
+        "rest density of the unilateral surface, kg/m³ (default: the largest initial fluid "
+        "density)",
+        check=POSITIVE,
+    )
     core_radius: float = _opt(
-        0.0,
+        _FLUID["core_radius"],
         "radius of the short-range repulsion against particle pairing, in spacings (0: off)",
         check=NON_NEGATIVE,
     )
     core_pressure: float = _opt(
-        0.0, "pressure scale of the short-range repulsion, Pa (0: off)", check=NON_NEGATIVE
+        _FLUID["core_pressure"],
+        "pressure scale of the short-range repulsion, Pa (0: off)",
+        check=NON_NEGATIVE,
     )
     core_shape: str = _opt(
-        "cusp",
+        _FLUID["core_shape"],
         "profile of the short-range repulsion: (1 − r/r_c)⁴, a cone at r = 0, or "
         "(1 − r²/r_c²)⁴, smooth there",
         choices=("cusp", "smooth"),
     )
     linear_solver: str = _opt(
-        _CORE["linear_solver"], "linear solver", choices=("cholesky", "cg"), aliases=("--solver",)
+        _FLUID["linear_solver"], "linear solver", choices=("cholesky", "cg"), aliases=("--solver",)
     )
     ordering: str = _opt(
-        _CORE["ordering"],
+        _FLUID["ordering"],
         "fill-reducing ordering of the Cholesky factor",
         choices=("nested-dissection", "amd"),
     )
     integrator: str = _opt(
-        _CORE["integrator"],
+        _FLUID["integrator"],
         "RATTLE (2nd order) or its Yoshida triple-jump composition (4th order)",
-        choices=("rattle", "yoshida4"),
+        choices=INTEGRATORS,
     )
-    tolerance: float = _opt(_CORE["tolerance"], "Newton tolerance on max|g|/V", check=POSITIVE)
+    tolerance: float = _opt(_FLUID["tolerance"], "Newton tolerance on max|g|/V", check=POSITIVE)
+    max_newton: int = _opt(
+        _FLUID["max_newton"],
+        "Newton iterations a stage may take before the step fails",
+        check=COUNT,
+    )
     symbolic_reuse: int = _opt(
-        _CORE["symbolic_reuse"],
+        _FLUID["symbolic_reuse"],
         "neighbour-list rebuilds across which the Cholesky pattern and symbolic analysis are "
         "kept (0: analysed anew at every rebuild)",
         check=WHOLE,
     )
     solve_precision: str = _opt(
-        _precision(_CORE),
+        _FLUID["solve_precision"],
         "precision of the Cholesky solver: 'double', 'single' (triangular solves in single "
         "precision on a double factor) or 'single-factor' (the factorisation too, redone in "
         "double where a pivot fails); residuals and tolerances stay double",
         choices=SOLVE_PRECISIONS,
     )
     refactor_newton: int = _opt(
-        _CORE["refactor_newton"],
+        _FLUID["refactor_newton"],
         "keep the Cholesky factor until a step needs more Newton iterations than this "
         "(0: refactorise after every step)",
         check=WHOLE,
     )
     projection: str = _opt(
-        "deferred" if _CORE["defer_projection"] else "every-step",
+        _FLUID["projection"],
         "momentum projection: 'deferred' projects only where the run samples, checkpoints or "
         "ends (the SHAKE form: RATTLE's positions with fewer solves), 'every-step' at every "
         "step (per-step energies)",
-        choices=("deferred", "every-step"),
+        choices=PROJECTIONS,
     )
     skin: float = _opt(
-        0.3,
+        _FLUID["skin"],
         "Verlet skin of the neighbour lists, in support radii; a step may move a particle "
         "at most half of it",
         check=POSITIVE,
@@ -186,17 +212,42 @@ class FluidOptions:
     def __post_init__(self) -> None:
         _check(self)
 
-    def core_kwargs(self) -> dict[str, Any]:
-        """Keyword arguments of :class:`hpm_rs.Simulation`."""
-        kw = {
-            f.name: getattr(self, f.name)
-            for f in fields(self)
-            if f.name not in ("solve_precision", "projection")
-        }
-        kw["defer_projection"] = self.projection == "deferred"
-        kw["single_precision_solves"] = self.solve_precision != "double"
-        kw["single_precision_factor"] = self.solve_precision == "single-factor"
-        return kw
+
+@dataclass(frozen=True)
+class ElasticOptions:
+    """The integrator and the Newton iteration of an elastic simulation (the ``options``
+    of :class:`hpm_rs.ElasticSimulation`; the Newton tolerance applies to ``max|J − 1|``
+    of the incompressible material)."""
+
+    integrator: str = _opt(
+        _ELASTIC["integrator"],
+        "RATTLE (Störmer–Verlet for compressible materials) or its Yoshida composition",
+        choices=INTEGRATORS,
+    )
+    tolerance: float = _opt(_ELASTIC["tolerance"], "Newton tolerance on max|J − 1|", check=POSITIVE)
+    max_newton: int = _opt(
+        _ELASTIC["max_newton"],
+        "Newton iterations a stage may take before the step fails",
+        check=COUNT,
+    )
+    exact_newton_after: int = _opt(
+        _ELASTIC["exact_newton_after"],
+        "Newton iterations after which the exact (nonsymmetric) Jacobian is used",
+        check=WHOLE,
+    )
+    anderson: int = _opt(
+        _ELASTIC["anderson"],
+        "Anderson-acceleration window of the Newton iteration (0: plain quasi-Newton)",
+        check=WHOLE,
+    )
+    projection: str = _opt(
+        _ELASTIC["projection"],
+        "momentum projection: 'deferred' only where a step call ends, or 'every-step'",
+        choices=PROJECTIONS,
+    )
+
+    def __post_init__(self) -> None:
+        _check(self)
 
 
 @dataclass(frozen=True)
@@ -263,7 +314,7 @@ def parse_formats(text: str | tuple[str, ...] | list[str]) -> list[str]:
     return out
 
 
-T = TypeVar("T", FluidOptions, RunOptions)
+T = TypeVar("T", FluidOptions, ElasticOptions, RunOptions)
 
 
 def _check(options: Any, *, by_flag: bool = False) -> None:
@@ -370,7 +421,7 @@ def from_params(
     return cls(**values)
 
 
-def to_params(options: FluidOptions | RunOptions) -> dict[str, Any]:
+def to_params(options: FluidOptions | ElasticOptions | RunOptions) -> dict[str, Any]:
     """The options as a JSON-able dict (tuples as lists)."""
     return {
         k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(options).items()

@@ -19,6 +19,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ._core import ElasticSimulation
+from .options import ElasticOptions
 
 __all__ = [
     "MATERIAL_NAMES",
@@ -235,12 +236,20 @@ def simulation(
     *,
     dt: float | None = None,
     cfl: float = 0.3,
-    **options: Any,
+    options: ElasticOptions | None = None,
+    **kwargs: Any,
 ) -> ElasticSimulation:
     """An :class:`ElasticSimulation` of ``bodies``. ``material`` is a :class:`Material` or a
     model name (with the default constants); ``dt`` defaults to ``cfl · spacing / c``
-    with ``c`` the fastest wave speed. ``options`` go to the core (``hourglass``,
-    ``gravity``, ``walls``, ``contact_stiffness``, ``support``, ``threads``…)."""
+    with ``c`` the fastest wave speed. The solver is ``options``
+    (:class:`~hpm_rs.options.ElasticOptions`, its defaults when not given) with the fields
+    named among ``kwargs`` replaced (``integrator="yoshida4"``, ``tolerance=1e-9``); the
+    other ``kwargs`` go to the core (``hourglass``, ``gravity``, ``walls``,
+    ``contact_stiffness``, ``support``, ``threads``…)."""
+    solver = {k: kwargs.pop(k) for k in list(kwargs) if k in ElasticOptions.__dataclass_fields__}
+    opts = options if options is not None else ElasticOptions()
+    if solver:
+        opts = replace(opts, **solver)
     bl = [bodies] if isinstance(bodies, Body) else list(bodies)
     mat = Material(material) if isinstance(material, str) else material
     arrays = combine(bl, mat.density)
@@ -259,5 +268,6 @@ def simulation(
         poisson_ratio=mat.poisson_ratio,
         body=arrays["body"],
         prescribed=arrays["prescribed"],
-        **options,
+        options=opts,
+        **kwargs,
     )

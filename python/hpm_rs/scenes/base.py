@@ -26,11 +26,11 @@ from ..util import describe, error
 __all__ = ["SceneSpec", "cells", "draw", "series"]
 
 
-def cells(extent: float, dx: Any) -> float:
-    """How many lattice cells of spacing ``dx`` fit in ``extent`` (``inf`` for a spacing that
+def cells(extent: float, spacing: Any) -> float:
+    """How many lattice cells of ``spacing`` fit in ``extent`` (``inf`` for a spacing that
     is not a positive number, so that a bad value cannot pass for a small run)."""
     try:
-        d = float(dx)
+        d = float(spacing)
     except (TypeError, ValueError):
         return math.inf
     return max(0.0, float(extent)) / d if d > 0 and math.isfinite(d) else math.inf

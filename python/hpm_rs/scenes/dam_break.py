@@ -239,19 +239,21 @@ class DamBreak(FluidSceneSpec):
         }
 
     def count_particles(self, params: dict[str, Any]) -> int | None:
-        a, dx, dim = float(params["a"]), params["dx"], int(params["dim"])
+        a, spacing, dim = float(params["a"]), params["dx"], int(params["dim"])
         d = float(params.get("depth") or a)
-        layer = math.ceil(float(params.get("support", 2.5))) * float(dx)
+        layer = math.ceil(float(params.get("support", 2.5))) * float(spacing)
         length, height = float(params["tank_ratio"]) * a, float(params["wall_ratio"]) * a
         if dim == 2:
-            fluid = cells(a, dx) * cells(2 * a, dx)
-            walls = cells(length + 2 * layer, dx) * cells(height + layer, dx)
-            walls -= cells(length, dx) * cells(height, dx)
+            fluid = cells(a, spacing) * cells(2 * a, spacing)
+            walls = cells(length + 2 * layer, spacing) * cells(height + layer, spacing)
+            walls -= cells(length, spacing) * cells(height, spacing)
         else:
-            fluid = cells(a, dx) * cells(2 * a, dx) * cells(d, dx)
+            fluid = cells(a, spacing) * cells(2 * a, spacing) * cells(d, spacing)
             walls = (
-                cells(length + 2 * layer, dx) * cells(height + layer, dx) * cells(d + 2 * layer, dx)
-            ) - cells(length, dx) * cells(height, dx) * cells(d, dx)
+                cells(length + 2 * layer, spacing)
+                * cells(height + layer, spacing)
+                * cells(d + 2 * layer, spacing)
+            ) - cells(length, spacing) * cells(height, spacing) * cells(d, spacing)
         return int(min(fluid + walls, 2.0**62)) + 1
 
     def build(self, params: dict[str, Any]) -> Any:
@@ -288,13 +290,13 @@ class DamBreak(FluidSceneSpec):
 
     def sample(self, sim: Any, params: dict[str, Any], ctx: Any) -> dict[str, float]:
         row = super().sample(sim, params, ctx)
-        a, dx = float(params["a"]), float(params["dx"])
+        a, spacing = float(params["a"]), float(params["dx"])
         q = np.asarray(sim.positions)[np.asarray(sim.kinds) == 0]
         # A particle stands for its lattice cell: the front is half a spacing beyond the
         # outermost centre, so that Z = 1 and H = 2 at T = 0.
-        front = float(np.max(q[:, 0])) + 0.5 * dx
-        near_wall = q[:, 0] < dx
-        height = float(np.max(q[near_wall, 1])) + 0.5 * dx if near_wall.any() else 0.0
+        front = float(np.max(q[:, 0])) + 0.5 * spacing
+        near_wall = q[:, 0] < spacing
+        height = float(np.max(q[near_wall, 1])) + 0.5 * spacing if near_wall.any() else 0.0
         row.update(
             {
                 "T": row["t"] * _timescale(params),
@@ -321,12 +323,12 @@ class DamBreak(FluidSceneSpec):
         z = np.array([r.get("Z", math.nan) for r in rows])
         q = np.asarray(sim.positions)
         fluid = q[np.asarray(sim.kinds) == 0]
-        dx = float(params["dx"])
+        spacing = float(params["dx"])
         res = np.asarray(history.get("residual_max", np.empty(0)))
         return {
             "fluid_particles": int(sim.n_fluid),
             "front_vs_experiment": front_comparison(
-                t_dimless, z, float(params["tank_ratio"]) - 0.5 * dx / float(params["a"])
+                t_dimless, z, float(params["tank_ratio"]) - 0.5 * spacing / float(params["a"])
             ),
             "front_Z_final": float(z[-1]) if z.size else None,
             "fluid_min": [float(v) for v in fluid.min(axis=0)],

@@ -88,13 +88,13 @@ CUSTOM_TABLES = {
 
 
 def _solver(
-    doc: Doc, table: dict[str, Any], dx: float, dt: float, density: float, fluid: bool
+    doc: Doc, table: dict[str, Any], spacing: float, dt: float, density: float, fluid: bool
 ) -> dict[str, Any]:
     """The ``[solver]`` table: ``preset`` (:data:`~hpm_rs.options.PRESETS`, default
     :data:`FILE_PRESET`) and the fields of
     :class:`~hpm_rs.options.FluidOptions`, each checked where it stands. In a ``fluid``
     scene the preset fills the support and the core repulsion that the table leaves out,
-    at spacing ``dx`` and step ``dt``, and the Newton tolerance is the fluid scenes'
+    at ``spacing`` and step ``dt``, and the Newton tolerance is the fluid scenes'
     (:data:`~hpm_rs.options.SCENE_OPTIONS`); elastic bodies take the fields' own defaults."""
     names = ["preset", *FluidOptions.__dataclass_fields__]
     known_keys(doc, ("solver",), table, names)
@@ -114,7 +114,7 @@ def _solver(
         if "preset" in table:
             raise doc.fail(("solver", "preset"), "a preset sets up a fluid; this scene has none")
         return options.to_params(options.from_params(FluidOptions, fields, FILE_DEFAULTS))
-    fill = options.preset_options(preset, dx, dt, density)
+    fill = options.preset_options(preset, spacing, dt, density)
     solver = options.from_params(FluidOptions, {**fill, **fields}, defaults)
     return {**options.to_params(solver), "preset": preset}
 
@@ -129,7 +129,7 @@ def custom_parameters(doc: Doc, data: dict[str, Any], base_dir: Path) -> dict[st
         raise doc.fail(("scene", "dim"), f"must be 2 or 3, got {dim}")
     if "spacing" not in scene:
         raise doc.fail(("scene",), "a custom scene needs 'spacing' (the particle spacing, m)")
-    dx = positive(doc, ("scene", "spacing"), scene["spacing"])
+    spacing = positive(doc, ("scene", "spacing"), scene["spacing"])
     density = positive(doc, ("scene", "density"), scene.get("density", 1000.0))
     gravity = (
         vector(doc, ("scene", "gravity"), scene["gravity"], dim)
@@ -153,7 +153,7 @@ def custom_parameters(doc: Doc, data: dict[str, Any], base_dir: Path) -> dict[st
     run_dt = run_step(data)
     dt = DEFAULT_DT if run_dt is None else run_dt
     fluid = bool(data.get("fluid_block")) or bool(data.get("particles"))
-    solver = _solver(doc, solver_t, dx, dt, density, fluid)
+    solver = _solver(doc, solver_t, spacing, dt, density, fluid)
     layers_default = math.ceil(float(solver["support"]))
 
     blocks = []
@@ -194,7 +194,7 @@ def custom_parameters(doc: Doc, data: dict[str, Any], base_dir: Path) -> dict[st
         )
     for k, f in enumerate(files):
         try:
-            read_particles(f["file"], dim, spacing=dx, density=density, kind=f["kind"])
+            read_particles(f["file"], dim, spacing=spacing, density=density, kind=f["kind"])
         except ValueError as exc:
             raise doc.fail(("particles", k, "file"), str(exc)) from None
     boxes = []
@@ -249,7 +249,7 @@ def custom_parameters(doc: Doc, data: dict[str, Any], base_dir: Path) -> dict[st
         )
     return {
         "dim": dim,
-        "spacing": dx,
+        "spacing": spacing,
         "density": density,
         "gravity": gravity,
         "periodic": periodic,
@@ -316,15 +316,17 @@ def _elastic(
 def custom_particles(params: dict[str, Any]) -> geometry.ParticleSet:
     """The particles of a custom scene: fluid blocks, then particle files, then wall boxes
     (the order the core receives them in)."""
-    dim, dx, rho = int(params["dim"]), float(params["spacing"]), float(params["density"])
+    dim, spacing, rho = int(params["dim"]), float(params["spacing"]), float(params["density"])
     parts = []
     for b in params["fluid_blocks"]:
         try:
-            parts.append(geometry.block(b["lo"], b["hi"], dx, density=rho, velocity=b["velocity"]))
+            parts.append(
+                geometry.block(b["lo"], b["hi"], spacing, density=rho, velocity=b["velocity"])
+            )
         except ValueError as exc:
             raise ValueError(f"{b.get('line', 'fluid_block')}: fluid_block: {exc}") from None
     for f in params["particle_files"]:
-        ps = read_particles(f["file"], dim, spacing=dx, density=rho, kind=f["kind"])
+        ps = read_particles(f["file"], dim, spacing=spacing, density=rho, kind=f["kind"])
         if f.get("velocity") is not None:
             ps.velocities[:] = np.asarray(f["velocity"], dtype=np.float64)
         parts.append(ps)
@@ -332,7 +334,7 @@ def custom_particles(params: dict[str, Any]) -> geometry.ParticleSet:
         try:
             parts.append(
                 geometry.wall_box(
-                    w["lo"], w["hi"], dx, int(w["layers"]), density=rho, open_top=w["open_top"]
+                    w["lo"], w["hi"], spacing, int(w["layers"]), density=rho, open_top=w["open_top"]
                 )
             )
         except ValueError as exc:
@@ -414,17 +416,17 @@ class FileScene(FluidSceneSpec):
     fluid_defaults = FILE_DEFAULTS
 
     def count_particles(self, params: dict[str, Any]) -> int | None:
-        dim, dx = int(params["dim"]), params["spacing"]
+        dim, spacing = int(params["dim"]), params["spacing"]
 
         def volume(lo: list[float], hi: list[float], grow: float = 0.0) -> float:
             n = 1.0
             for a, b in zip(lo, hi):
-                n *= cells(b - a + 2 * grow, dx)
+                n *= cells(b - a + 2 * grow, spacing)
             return n
 
         n = sum(volume(b["lo"], b["hi"]) for b in params["fluid_blocks"])
         for w in params["wall_boxes"]:
-            layer = int(w["layers"]) * float(dx)
+            layer = int(w["layers"]) * float(spacing)
             n += volume(w["lo"], w["hi"], layer) - volume(w["lo"], w["hi"])
         files = [f["file"] for f in params["particle_files"]]
         for b in params.get("elastic_bodies") or []:
@@ -543,7 +545,7 @@ def elastic_simulation(params: dict[str, Any]) -> ElasticSimulation:
     (:mod:`hpm_rs.scenefile`): blocks ``lo``/``hi`` or particle files, each with its
     material and an optional initial velocity; ``planar_wall`` tables become contact walls.
     One material per scene (the core takes one constitutive model per simulation)."""
-    dim, dx = int(params["dim"]), float(params["spacing"])
+    dim, spacing = int(params["dim"]), float(params["spacing"])
     specs = params["elastic_bodies"]
     materials = {
         (
@@ -567,10 +569,10 @@ def elastic_simulation(params: dict[str, Any]) -> ElasticSimulation:
     bodies = []
     for b in specs:
         if "file" in b:
-            ps = read_particles(b["file"], dim, spacing=dx, density=density)
-            body = Body(ps.positions, dx, velocities=ps.velocities)
+            ps = read_particles(b["file"], dim, spacing=spacing, density=density)
+            body = Body(ps.positions, spacing, velocities=ps.velocities)
         else:
-            body = (rectangle if dim == 2 else box)(b["lo"], b["hi"], dx)
+            body = (rectangle if dim == 2 else box)(b["lo"], b["hi"], spacing)
         if b.get("velocity") is not None:
             body = body.with_velocity(b["velocity"])
         bodies.append(body)

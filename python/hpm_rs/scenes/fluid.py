@@ -74,7 +74,7 @@ def particle_simulation(
         threads=threads,
         volumes=particles.volumes,
         planar_walls=None if planar_walls is None else list(planar_walls),
-        **opts.core_kwargs(),
+        options=opts,
     )
 
 
@@ -113,13 +113,17 @@ class FluidSceneSpec(SceneSpec):
         return {**options.SCENE_OPTIONS, **self.fluid_defaults}
 
     def fluid_from_args(
-        self, args: argparse.Namespace, dx: float, dt: float | None, density: float = 1000.0
+        self,
+        args: argparse.Namespace,
+        spacing: float,
+        dt: float | None,
+        density: float = 1000.0,
     ) -> FluidOptions:
         """The fluid options of parsed flags: explicit flags, else the preset's values at
-        spacing ``dx`` and step ``dt`` (the scene's default step when ``None``), else the
+        ``spacing`` and step ``dt`` (the scene's default step when ``None``), else the
         scene's defaults."""
         step = self.default_dt if dt is None else dt
-        preset = options.preset_options(args.preset, dx, step, density)
+        preset = options.preset_options(args.preset, spacing, step, density)
         return options.from_namespace(FluidOptions, args, **{**self.run_defaults_fluid(), **preset})
 
     def fluid(self, params: dict[str, Any]) -> FluidOptions:

@@ -15,14 +15,12 @@ from numpy.typing import NDArray
 
 from .._core import ElasticSimulation
 from ..flags import NON_NEGATIVE, POSITIVE, Number
+from ..options import INTEGRATORS  # the core's integrators (``--integrator``)
 from ..solids import MATERIAL_NAMES, Material
 from .base import SceneSpec
 
 __all__ = ["BASE_COLUMNS", "INTEGRATORS", "SolidSceneSpec", "line_plot", "series", "whole"]
 
-#: The core's integrators (``--integrator``): RATTLE (Störmer–Verlet without constraints)
-#: and Yoshida's fourth-order composition of it.
-INTEGRATORS = ("rattle", "yoshida4")
 
 CFL = 0.3
 """The time step without ``--dt``: ``CFL · dx / c`` with ``c`` the fastest wave speed."""

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .. import _core, options
+from .. import _core, geometry, options
 from ..analysis import surface, theory
 from ..flags import COUNT, FINITE, NON_NEGATIVE, POSITIVE
 from ..options import FluidOptions, to_params
@@ -38,6 +38,7 @@ __all__ = [
     "preset_parameters",
     "relaxed_key",
     "standing_wave_simulation",
+    "still_options",
 ]
 
 SNAPSHOT_TIMES = (0.3, 0.6, 0.9, 1.1, 1.7)
@@ -61,12 +62,31 @@ and saves list entries in every pair pass (3–20 % per run; ``docs/method.md``)
 (the dam break) keep 0.3, which allows 0.375 spacings of travel per step at support 2.5."""
 
 
-def preset_parameters(name: str, dx: float, dt: float) -> dict[str, Any]:
-    """Support, core repulsion (:func:`hpm_rs.options.preset_options`) and lattice of preset
-    ``name`` at spacing ``dx`` and step ``dt``: ``accurate`` starts from the relaxed still
-    water, ``paper`` from the square lattice."""
-    fluid = options.preset_options(name, dx, dt, DENSITY)
-    return {**fluid, "lattice": "relaxed" if name == "accurate" else "square"}
+def preset_lattice(name: str) -> str:
+    """The start of preset ``name``: ``accurate`` the relaxed still water, ``paper`` the
+    square lattice."""
+    return "relaxed" if name == "accurate" else "square"
+
+
+def preset_parameters(name: str, spacing: float, dt: float) -> dict[str, Any]:
+    """Support, core repulsion (:func:`hpm_rs.options.preset_options`) and lattice
+    (:func:`preset_lattice`) of preset ``name`` at ``spacing`` and step ``dt``."""
+    fluid = options.preset_options(name, spacing, dt, DENSITY)
+    return {**fluid, "lattice": preset_lattice(name)}
+
+
+NOT_IN_KEY = ("free_surface", "integrator", "rest_density", "max_newton")
+"""The :class:`~hpm_rs.options.FluidOptions` fields left out of :func:`relaxed_key`: those
+the still water is relaxed with whatever the run uses (:func:`still_options`), and the
+Newton iterations' cap, which may end a relaxation but never changes the set it makes."""
+
+
+def still_options(opts: FluidOptions) -> FluidOptions:
+    """The options the still water is relaxed with: the run's, with the reference surface
+    (its rest densities the particles' own), and RATTLE."""
+    return dataclasses.replace(
+        opts, free_surface="reference", integrator="rattle", rest_density=None
+    )
 
 
 def relaxed_key(
@@ -83,14 +103,11 @@ def relaxed_key(
 ) -> str:
     """The key of the relaxed still-water set of these parameters (the JSON object the
     user cache and the package data file it under, :mod:`.relaxed_start`): every fluid
-    option but the free surface and the integrator (the still water is relaxed with the
-    reference surface and RATTLE whatever the run uses), the geometry, the step, the
-    relaxation time and the package version. Not the amplitude: the set is stretched to
-    the wave afterwards."""
-    still_opts = dataclasses.replace(opts, free_surface="reference", integrator="rattle")
-    physics = {
-        k: v for k, v in to_params(still_opts).items() if k not in ("free_surface", "integrator")
-    }
+    option but those of :data:`NOT_IN_KEY` (the still water is relaxed with the reference
+    surface and RATTLE whatever the run uses), the geometry, the step, the relaxation time
+    and the package version. Not the amplitude: the set is stretched to the wave
+    afterwards."""
+    physics = {k: v for k, v in to_params(opts).items() if k not in NOT_IN_KEY}
     return json.dumps(
         {
             **physics,
@@ -171,20 +188,11 @@ def standing_wave_simulation(
     if dim not in (2, 3):
         raise ValueError(f"dim must be 2 or 3, got {dim}")
     wall_layers = math.ceil(opts.support)
-    scene = _core.standing_wave(
-        dim=dim,
-        spacing=spacing,
-        amplitude=amplitude,
-        depth=depth,
-        wavelength=wavelength,
-        density=density,
-        wall_layers=wall_layers,
-        slab_layers=slab_layers,
+    scene = geometry.standing_wave_lattice(
+        dim, spacing, amplitude, depth, wavelength, density, wall_layers, slab_layers
     )
-    positions = np.asarray(scene["positions"], dtype=np.float64)
-    velocities = np.asarray(scene["velocities"], dtype=np.float64)
-    masses = np.asarray(scene["masses"], dtype=np.float64)
-    kinds = np.asarray(scene["kinds"])
+    ps = scene.particles
+    positions, velocities, masses, kinds = ps.positions, ps.velocities, ps.masses, ps.kinds
     planar_walls: list[tuple[int, float, int, int]] | None = None
     if walls == "planar":
         keep = kinds != 1
@@ -200,8 +208,8 @@ def standing_wave_simulation(
         if not (math.isfinite(relax_time) and relax_time >= 0.0):
             raise ValueError(f"relax_time must be a non-negative time, got {relax_time}")
         # The still water is relaxed with the reference surface and RATTLE whatever the run
-        # uses (neither enters the key).
-        still_opts = dataclasses.replace(opts, free_surface="reference", integrator="rattle")
+        # uses (still_options; those fields do not enter the key).
+        still_opts = still_options(opts)
         key = relaxed_key(
             opts, dim, spacing, dt, depth, wavelength, walls, density, slab_layers, relax_time
         )
@@ -245,14 +253,14 @@ def standing_wave_simulation(
         kinds,
         volumes=volumes,
         dt=dt,
-        spacing=float(np.asarray(scene.get("spacing", spacing), dtype=np.float64)),
-        box_lo=[float(v) for v in np.asarray(scene["box_lo"], dtype=np.float64)],
-        box_hi=[float(v) for v in np.asarray(scene["box_hi"], dtype=np.float64)],
-        periodic=[bool(p) for p in np.asarray(scene["periodic"], dtype=bool)],
+        spacing=spacing,
+        box_lo=scene.box_lo,
+        box_hi=scene.box_hi,
+        periodic=scene.periodic,
         gravity=[0.0, -GRAVITY] + ([0.0] if dim == 3 else []),
         threads=threads,
         planar_walls=planar_walls,
-        **opts.core_kwargs(),
+        options=opts,
     )
 
 
@@ -319,9 +327,8 @@ class StandingWave(FluidSceneSpec):
         self.add_fluid_arguments(parser)
 
     def parameters(self, args: argparse.Namespace) -> dict[str, Any]:
-        dt = getattr(args, "dt", None)
-        preset = preset_parameters(args.preset, args.dx, self.default_dt if dt is None else dt)
-        fluid = self.fluid_from_args(args, args.dx, dt, DENSITY)
+        # The preset's fluid options come with the other fluid flags (fluid_from_args).
+        fluid = self.fluid_from_args(args, args.dx, getattr(args, "dt", None), DENSITY)
         return {
             "dim": args.dim,
             "dx": args.dx,
@@ -332,18 +339,18 @@ class StandingWave(FluidSceneSpec):
             "walls": args.walls,
             "slab_layers": args.slab_layers,
             "preset": args.preset,
-            "lattice": preset["lattice"] if args.lattice is None else args.lattice,
+            "lattice": preset_lattice(args.preset) if args.lattice is None else args.lattice,
             "relax_time": args.relax_time,
             "relaxed_from": None if args.relaxed_from is None else str(args.relaxed_from),
         }
 
     def count_particles(self, params: dict[str, Any]) -> int | None:
-        dx = params["dx"]
-        rows = cells(params["depth"] + abs(params["amplitude"]), dx)
+        spacing = params["dx"]
+        rows = cells(params["depth"] + abs(params["amplitude"]), spacing)
         if params.get("walls") == "particles":
             rows += math.ceil(float(params.get("support", 2.5)))
         layers = float(params.get("slab_layers", 8)) if params.get("dim") == 3 else 1.0
-        return _whole(cells(params["wavelength"], dx) * rows * layers)
+        return _whole(cells(params["wavelength"], spacing) * rows * layers)
 
     def build(
         self,
@@ -408,8 +415,8 @@ class StandingWave(FluidSceneSpec):
 
     def start(self, sim: Any, params: dict[str, Any]) -> surface.SurfaceProbe:
         info = dict(sim.info())
-        dx = _info_float(info, "spacing", params["dx"])
-        support_radius = _info_float(info, "support_radius", params["support"] * dx)
+        spacing = _info_float(info, "spacing", params["dx"])
+        support_radius = _info_float(info, "support_radius", params["support"] * spacing)
         half = 1.5 * abs(params["amplitude"]) + 2.0 * support_radius
         y_lo = max(-half, -params["depth"] + 0.5 * support_radius)
         level = None
@@ -421,7 +428,7 @@ class StandingWave(FluidSceneSpec):
                 )
             )
         return surface.SurfaceProbe(
-            sim, params["depth"], y_lo, half, spacing=dx, column_level=level
+            sim, params["depth"], y_lo, half, spacing=spacing, column_level=level
         )
 
     def columns(self, sim: Any, params: dict[str, Any]) -> list[str]:

@@ -2,9 +2,10 @@
 //! (`hpm_core::system::elastic`), 2D (plane strain) and 3D.
 
 use crate::engine::{particles, per_particle, with_dim, Dims};
+use crate::options::solver_from_options;
 use crate::{rows, to_py, vec2d};
 use hpm_core::system::elastic::{BodyInput, ElasticState, Material, MaterialKind, Wall};
-use hpm_core::{ElasticConfig, ElasticSimulation as Core, Integrator, KernelKind, Vector};
+use hpm_core::{ElasticConfig, ElasticSimulation as Core, KernelKind, Vector};
 use numpy::{
     AllowTypeChange, IntoPyArray, PyArray1, PyArray2, PyArray3, PyArrayLike1, PyArrayLike2,
     PyArrayMethods, PyUntypedArrayMethods,
@@ -35,12 +36,6 @@ struct Args {
     contact_stiffness: Option<f64>,
     contact_distance: f64,
     walls: Vec<(Vec<f64>, f64)>,
-    tolerance: Option<f64>,
-    max_newton: Option<usize>,
-    exact_newton_after: Option<usize>,
-    integrator: Option<Integrator>,
-    anderson: Option<usize>,
-    defer_projection: Option<bool>,
     threads: usize,
 }
 
@@ -48,6 +43,7 @@ fn build<const D: usize>(
     positions: &PyArrayLike2<'_, f64, AllowTypeChange>,
     velocities: &PyArrayLike2<'_, f64, AllowTypeChange>,
     a: Args,
+    options: Option<&Bound<'_, PyAny>>,
 ) -> PyResult<Core<D>> {
     let n = a.masses.len();
     let q = rows::<D>(positions, "positions", Some(n))?;
@@ -67,14 +63,10 @@ fn build<const D: usize>(
     cfg.physics.hourglass = a.hourglass;
     cfg.physics.contact_stiffness = a.contact_stiffness;
     cfg.physics.contact_distance = a.contact_distance;
-    // Solver options left out keep the core's one set of defaults (`SolverOptions`).
-    let o = &mut cfg.solver;
-    o.step.tolerance = a.tolerance.unwrap_or(o.step.tolerance);
-    o.step.max_newton = a.max_newton.unwrap_or(o.step.max_newton);
-    o.step.exact_newton_after = a.exact_newton_after.unwrap_or(o.step.exact_newton_after);
-    o.step.integrator = a.integrator.unwrap_or(o.step.integrator);
-    o.step.anderson = a.anderson.unwrap_or(o.step.anderson);
-    o.step.defer_projection = a.defer_projection.unwrap_or(o.step.defer_projection);
+    // Without an options object the solver keeps the core's one set of defaults.
+    if let Some(options) = options {
+        solver_from_options(options, &mut cfg.solver)?;
+    }
     cfg.threads = a.threads;
     for (w, (normal, offset)) in a.walls.into_iter().enumerate() {
         if normal.len() != D {
@@ -192,8 +184,7 @@ crate::engine::engine_class!(ElasticSimulation {
         positions, velocities, masses, *, dt, spacing, material="neo_hookean".to_string(),
         density, youngs_modulus, poisson_ratio, body=None, prescribed=None, gravity=None,
         support=2.5, kernel="wendland_c2".to_string(), hourglass=0.1, contact_stiffness=None,
-        contact_distance=1.0, walls=None, tolerance=None, max_newton=None, exact_newton_after=None,
-        integrator=None, anderson=None, defer_projection=None, threads=0
+        contact_distance=1.0, walls=None, threads=0, options=None
     ))]
     #[allow(clippy::too_many_arguments)]
     fn new(
@@ -215,13 +206,8 @@ crate::engine::engine_class!(ElasticSimulation {
         contact_stiffness: Option<f64>,
         contact_distance: f64,
         walls: Option<Vec<(Vec<f64>, f64)>>,
-        tolerance: Option<f64>,
-        max_newton: Option<usize>,
-        exact_newton_after: Option<usize>,
-        integrator: Option<String>,
-        anderson: Option<usize>,
-        defer_projection: Option<bool>,
         threads: usize,
+        options: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
         let (positions, velocities, masses) = particles(positions, velocities, masses)?;
         let n = masses.len();
@@ -260,20 +246,11 @@ crate::engine::engine_class!(ElasticSimulation {
             contact_stiffness,
             contact_distance,
             walls: walls.unwrap_or_default(),
-            tolerance,
-            max_newton,
-            exact_newton_after,
-            integrator: integrator
-                .map(|n| Integrator::parse(&n))
-                .transpose()
-                .map_err(to_py)?,
-            anderson,
-            defer_projection,
             threads,
         };
         let inner = match shape.get(1) {
-            Some(2) => Dims::D2(Box::new(build::<2>(&positions, &velocities, args)?)),
-            Some(3) => Dims::D3(Box::new(build::<3>(&positions, &velocities, args)?)),
+            Some(2) => Dims::D2(Box::new(build::<2>(&positions, &velocities, args, options)?)),
+            Some(3) => Dims::D3(Box::new(build::<3>(&positions, &velocities, args, options)?)),
             _ => {
                 return Err(PyValueError::new_err(format!(
                     "positions must have shape (N, 2) or (N, 3), got {shape:?}"
@@ -399,6 +376,8 @@ crate::engine::engine_class!(ElasticSimulation {
             d.set_item("contact_distance", c.physics.contact_distance)?;
             d.set_item("contact_stiffness", c.physics.contact_stiffness.unwrap_or(m.youngs_modulus))?;
             d.set_item("n_walls", c.physics.walls.len())?;
+            // The options in the terms of `ElasticOptions`, and the solver's in the core's.
+            crate::options::write_elastic(&d, &c.solver)?;
             crate::engine::set_solver_options(&d, &c.solver)?;
             d.set_item("threads", c.threads)?;
             d.set_item("n_particles", s.n_particles())?;

@@ -8,13 +8,13 @@ mod build;
 mod checkpoint;
 mod elastic;
 mod engine;
+mod options;
 
 use arrays::{full_csr_user_order, real_numbers, rows, vec2d};
-use build::{build, ConfigArgs};
+use build::build;
 use checkpoint::{checkpoint_from, state_dict};
 use engine::{with_dim, Dims};
 
-use hpm_core::scenes::StandingWave;
 use hpm_core::{HpmError, Kind};
 use numpy::{
     AllowTypeChange, IntoPyArray, PyArray1, PyArray2, PyArrayLike1, PyArrayLike2,
@@ -75,14 +75,7 @@ crate::engine::engine_class!(Simulation {
     #[new]
     #[pyo3(signature = (
         positions, velocities, masses, kinds, *, dt, spacing, box_lo=None, box_hi=None,
-        periodic=None, gravity=None, kernel="wendland_c2".to_string(), support=2.5,
-        tolerance=None, max_newton=None, free_surface="reference".to_string(),
-        rest_density=None, linear_solver=None, skin=0.3, threads=0,
-        volumes=None, planar_walls=None, integrator=None,
-        ordering=None, core_radius=0.0, core_pressure=0.0,
-        core_shape="cusp".to_string(),
-        symbolic_reuse=None, single_precision_solves=None, single_precision_factor=None,
-        refactor_newton=None, defer_projection=None
+        periodic=None, gravity=None, volumes=None, planar_walls=None, threads=0, options=None
     ))]
     #[allow(clippy::too_many_arguments)]
     fn new(
@@ -97,27 +90,10 @@ crate::engine::engine_class!(Simulation {
         box_hi: Option<Vec<f64>>,
         periodic: Option<Vec<bool>>,
         gravity: Option<Vec<f64>>,
-        kernel: String,
-        support: f64,
-        tolerance: Option<f64>,
-        max_newton: Option<usize>,
-        free_surface: String,
-        rest_density: Option<f64>,
-        linear_solver: Option<String>,
-        skin: f64,
-        threads: usize,
         volumes: Option<&Bound<'_, PyAny>>,
         planar_walls: Option<Vec<(usize, f64, i32, usize)>>,
-        integrator: Option<String>,
-        ordering: Option<String>,
-        core_radius: f64,
-        core_pressure: f64,
-        core_shape: String,
-        symbolic_reuse: Option<u64>,
-        single_precision_solves: Option<bool>,
-        single_precision_factor: Option<bool>,
-        refactor_newton: Option<u32>,
-        defer_projection: Option<bool>,
+        threads: usize,
+        options: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
         let (positions, velocities, masses) = engine::particles(positions, velocities, masses)?;
         let kinds: PyArrayLike1<'_, i64, AllowTypeChange> =
@@ -154,29 +130,6 @@ crate::engine::engine_class!(Simulation {
             )));
         }
         let dim = shape[1];
-        let cfg = ConfigArgs {
-            dt,
-            spacing,
-            kernel,
-            support,
-            tolerance,
-            max_newton,
-            free_surface,
-            rest_density,
-            linear_solver,
-            ordering,
-            skin,
-            threads,
-            integrator,
-            core_radius,
-            core_pressure,
-            core_shape,
-            symbolic_reuse,
-            single_precision_solves,
-            single_precision_factor,
-            refactor_newton,
-            defer_projection,
-        };
         let walls = planar_walls.unwrap_or_default();
         macro_rules! build_dim {
             ($d:literal, $variant:ident) => {
@@ -191,7 +144,10 @@ crate::engine::engine_class!(Simulation {
                     periodic,
                     gravity,
                     walls,
-                    cfg,
+                    dt,
+                    spacing,
+                    threads,
+                    options,
                 )?))
             };
         }
@@ -337,17 +293,12 @@ crate::engine::engine_class!(Simulation {
         d.set_item("dim", self.dim())?;
         with_dim!(&self.inner, s => {
             let c = s.config();
+            // The options in the terms of `FluidOptions`, and the solver's in the core's.
+            options::write_fluid(&d, c)?;
             engine::set_solver_options(&d, &c.solver)?;
             d.set_item("spacing", c.physics.spacing)?;
-            d.set_item("support", c.physics.support)?;
             d.set_item("support_radius", s.kernel().radius())?;
-            d.set_item("kernel", c.physics.kernel.name())?;
             d.set_item("dt", c.dt)?;
-            d.set_item("free_surface", c.physics.free_surface.name())?;
-            d.set_item("core_radius", c.physics.core_radius)?;
-            d.set_item("core_pressure", c.physics.core_pressure)?;
-            d.set_item("core_shape", if c.physics.core_smooth { "smooth" } else { "cusp" })?;
-            d.set_item("skin", c.skin)?;
             d.set_item("threads", c.threads)?;
             d.set_item("gravity", c.physics.gravity.as_slice().to_vec())?;
             d.set_item("n_particles", s.n_particles())?;
@@ -375,62 +326,6 @@ crate::engine::engine_class!(Simulation {
     }
 });
 
-/// The paper's standing-wave particle set.
-#[pyfunction]
-#[pyo3(signature = (dim=2, spacing=0.01, amplitude=0.1, depth=1.0, wavelength=2.0, density=1000.0, wall_layers=3, slab_layers=8))]
-#[allow(clippy::too_many_arguments)]
-fn standing_wave<'py>(
-    py: Python<'py>,
-    dim: usize,
-    spacing: f64,
-    amplitude: f64,
-    depth: f64,
-    wavelength: f64,
-    density: f64,
-    wall_layers: usize,
-    slab_layers: usize,
-) -> PyResult<Bound<'py, PyDict>> {
-    let scene = StandingWave {
-        spacing,
-        amplitude,
-        depth,
-        wavelength,
-        density,
-        wall_layers,
-        slab_layers,
-    };
-    let d = PyDict::new(py);
-    macro_rules! fill {
-        ($D:literal) => {{
-            let (input, domain) = scene.build::<$D>().map_err(to_py)?;
-            d.set_item("positions", vec2d(py, &input.positions)?)?;
-            d.set_item("velocities", vec2d(py, &input.velocities)?)?;
-            d.set_item("masses", input.masses.into_pyarray(py))?;
-            let kinds: Vec<i8> = input
-                .kinds
-                .iter()
-                .map(|k| if *k == Kind::Fluid { 0 } else { 1 })
-                .collect();
-            d.set_item("kinds", kinds.into_pyarray(py))?;
-            d.set_item("box_lo", domain.lo.as_slice().to_vec())?;
-            d.set_item("box_hi", domain.hi.as_slice().to_vec())?;
-            d.set_item("periodic", domain.periodic.to_vec())?;
-        }};
-    }
-    match dim {
-        2 => fill!(2),
-        3 => fill!(3),
-        other => {
-            return Err(PyValueError::new_err(format!(
-                "dim must be 2 or 3, got {other}"
-            )))
-        }
-    }
-    d.set_item("spacing", spacing)?;
-    d.set_item("wall_layers", wall_layers)?;
-    Ok(d)
-}
-
 /// The solver options' defaults of the core (`SolverOptions`): the one set every
 /// simulation, the command line and the Python helpers take when an option is left out.
 #[pyfunction]
@@ -445,7 +340,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(solver_defaults, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add_class::<Simulation>()?;
-    m.add_function(wrap_pyfunction!(standing_wave, m)?)?;
+    m.add_function(wrap_pyfunction!(options::fluid_defaults, m)?)?;
+    m.add_function(wrap_pyfunction!(options::elastic_defaults, m)?)?;
     elastic::register(m)?;
     let py = m.py();
     m.add("SimulationError", py.get_type::<SimulationError>())?;
