@@ -208,9 +208,11 @@ def test_values_set_by_a_script_or_a_scene_file_are_checked_as_the_flags_are(
 def test_a_run_its_scene_refuses_at_set_up_leaves_nothing_behind(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    # Each flag is valid alone; together the 3D slab is thinner than the interaction
-    # radius, which the core refuses while the scene is built (after the folder is made).
-    argv = ["run", "standing-wave", "--dim", "3", "--dx", "0.1", "--quiet", "--out"]
+    # Each flag is valid alone; together the 3D slab (8 layers, given) is thinner than
+    # the interaction radius, which the core refuses while the scene is built (after the
+    # folder is made).
+    argv = ["run", "standing-wave", "--dim", "3", "--dx", "0.1", "--slab-layers", "8"]
+    argv += ["--quiet", "--out"]
     out = tmp_path / "made" / "here"
     assert cli.main([*argv, str(out)]) == 2
     assert "interaction radius" in capsys.readouterr().err
@@ -223,7 +225,7 @@ def test_a_run_its_scene_refuses_at_set_up_leaves_nothing_behind(
     assert sorted(p.name for p in mine.iterdir()) == ["notes.txt"]
     # A script is told why.
     with pytest.raises(RunFailed, match="interaction radius") as info:
-        run_scene("standing-wave", tmp_path / "script", dim=3, dx=0.1)
+        run_scene("standing-wave", tmp_path / "script", dim=3, dx=0.1, slab_layers=8)
     assert info.value.code == 2 and "interaction radius" in info.value.summary["error"]
     assert not (tmp_path / "script").exists()
 

@@ -264,6 +264,13 @@ def standing_wave_simulation(
     )
 
 
+def slab_layers(support: float, skin: float) -> int:
+    """The 3D slab's default layer count: 8, or the fewest that make the periodic slab wider
+    than twice the interaction radius ``support·(1 + skin)`` spacings (10 at support 4 and
+    skin 0.15), which the periodic neighbour search needs."""
+    return max(8, math.floor(2.0 * support * (1.0 + skin)) + 1)
+
+
 def _whole(n: float) -> int:
     """A particle count (``inf`` for a bad spacing becomes a count no machine holds)."""
     return int(min(n, 2.0**62)) + 1
@@ -300,7 +307,11 @@ class StandingWave(FluidSceneSpec):
             help="bottom wall: smeared planar wall or wall particles (planar)",
         )
         parser.add_argument(
-            "--slab-layers", type=COUNT, default=8, help="lattice layers across the 3D slab (8)"
+            "--slab-layers",
+            type=COUNT,
+            default=None,
+            help="lattice layers across the 3D slab (default: 8, or the fewest that make the "
+            "periodic slab wider than twice the interaction radius)",
         )
         parser.add_argument(
             "--lattice",
@@ -337,7 +348,11 @@ class StandingWave(FluidSceneSpec):
             "wavelength": args.wavelength,
             **options.to_params(fluid),
             "walls": args.walls,
-            "slab_layers": args.slab_layers,
+            "slab_layers": (
+                slab_layers(fluid.support, fluid.skin)
+                if args.slab_layers is None
+                else args.slab_layers
+            ),
             "preset": args.preset,
             "lattice": preset_lattice(args.preset) if args.lattice is None else args.lattice,
             "relax_time": args.relax_time,
