@@ -37,7 +37,7 @@ from ..io.scenefile import (
 from ..options import FluidOptions
 from ..util import describe
 from .base import SceneSpec
-from .file import CUSTOM_TABLES, as_tables, custom_parameters
+from .file_schema import CUSTOM_TABLES, as_tables, custom_parameters
 from .registry import FILE_SCENE, SCENES
 
 __all__ = ["LoadedScene", "SceneFileError", "check_stored", "load_scene", "scene_toml"]
