@@ -14,7 +14,9 @@ deterministic, so all paths give the same set bit for bit (on the same build).
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import math
 import os
 from collections.abc import Callable
 from importlib import resources
@@ -27,10 +29,12 @@ from .. import _core
 from ..io import cache
 from ..io.checkpoint import state_arrays, state_of, write_npz
 from ..io.npz import NpzError, load_npz
+from ..options import FluidOptions, to_params
 from ..util import log
 
 __all__ = [
     "CACHE_KIND",
+    "NOT_IN_KEY",
     "RELAX_SAVE_EVERY",
     "SOLVER_ONLY_KEYS",
     "keep",
@@ -40,7 +44,11 @@ __all__ = [
     "read_from",
     "read_packaged",
     "relax",
+    "relaxed_key",
+    "relaxed_still_water",
+    "still_options",
     "store",
+    "stretched_start",
     "write",
 ]
 
@@ -276,3 +284,112 @@ def write(
 ) -> None:
     """Keeps the relaxed set of parameters ``key`` in ``path`` (atomically)."""
     write_npz(Path(path), **_arrays(key, positions, masses))
+
+
+NOT_IN_KEY = ("free_surface", "integrator", "rest_density", "max_newton")
+"""The :class:`~hpm_rs.options.FluidOptions` fields left out of :func:`relaxed_key`: those
+the still water is relaxed with whatever the run uses (:func:`still_options`), and the
+Newton iterations' cap, which may end a relaxation but never changes the set it makes."""
+
+
+def still_options(opts: FluidOptions) -> FluidOptions:
+    """The options the still water is relaxed with: the run's, with the reference surface
+    (its rest densities the particles' own), and RATTLE."""
+    return dataclasses.replace(
+        opts, free_surface="reference", integrator="rattle", rest_density=None
+    )
+
+
+def relaxed_key(
+    opts: FluidOptions,
+    dim: int,
+    spacing: float,
+    dt: float,
+    depth: float,
+    wavelength: float,
+    walls: str,
+    density: float,
+    slab_layers: int,
+    relax_time: float,
+) -> str:
+    """The key of the relaxed still-water set of these parameters (the JSON object the
+    user cache and the package data file it under): every fluid
+    option but those of :data:`NOT_IN_KEY` (the still water is relaxed with the reference
+    surface and RATTLE whatever the run uses), the geometry, the step, the relaxation time
+    and the package version. Not the amplitude: the set is stretched to the wave
+    afterwards."""
+    physics = {k: v for k, v in to_params(opts).items() if k not in NOT_IN_KEY}
+    return json.dumps(
+        {
+            **physics,
+            "version": _core.__version__,
+            "dim": dim,
+            "spacing": spacing,
+            "dt": dt,
+            "depth": depth,
+            "wavelength": wavelength,
+            "walls": walls,
+            "density": density,
+            "slab_layers": slab_layers,
+            "relax_time": relax_time,
+        },
+        sort_keys=True,
+    )
+
+
+def relaxed_still_water(
+    key: str,
+    dim: int,
+    steps: int,
+    relaxed_start: str | os.PathLike[str] | None,
+    relaxed_from: str | os.PathLike[str] | None,
+    relax_progress: Callable[[int, int], None] | None,
+    still_water: Callable[[], _core.Simulation],
+) -> RelaxedSet:
+    """The relaxed still-water set of parameters ``key``, from the run folder's
+    ``relaxed_start`` file if it holds it, else from another run's ``relaxed_from`` file
+    (its parameters must be these but for :data:`SOLVER_ONLY_KEYS`, else a ``ValueError``
+    names those that differ), else from the user cache (:mod:`hpm_rs.io.cache`;
+    ``HPM_RS_CACHE=off`` turns it off) or the package data (:func:`look_up`). Otherwise the
+    fluid of ``still_water()`` (the still water on the lattice) is relaxed for ``steps``
+    steps (:func:`relax`: continuing one kept in ``relaxed_start``, reporting
+    ``relax_progress(done, total)``) and kept there and in the cache (:func:`keep`)."""
+    cached = look_up(key, dim, relaxed_start, relaxed_from)
+    if cached is not None:
+        return cached
+    still = still_water()
+    relax(still, steps, relaxed_start, key, relax_progress)
+    still_kinds = np.asarray(still.kinds)
+    settled = np.asarray(still.positions, dtype=np.float64)[still_kinds == 0]
+    still_mass = np.asarray(still.masses, dtype=np.float64)[still_kinds == 0]
+    keep(key, relaxed_start, settled, still_mass)
+    return settled, still_mass
+
+
+def stretched_start(
+    settled: np.ndarray,
+    still_mass: np.ndarray,
+    positions: np.ndarray,
+    masses: np.ndarray,
+    kinds: np.ndarray,
+    amplitude: float,
+    depth: float,
+    wavelength: float,
+    density: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The wave's start from the still water ``settled`` (masses ``still_mass``) of depth
+    ``depth``: every column stretched vertically by ``(h + η0(x))/h``, with
+    ``η0(x) = A cos k(x + λ/2)``, its masses with it, then the wall particles of the
+    lattice ``positions``/``masses``/``kinds``. Returns the positions, velocities (zero),
+    masses, kinds and volumes (at ``density``); the arrays given are left as they were."""
+    k = 2.0 * math.pi / wavelength
+    stretch = (depth + amplitude * np.cos(k * (settled[:, 0] + 0.5 * wavelength))) / depth
+    settled = settled.copy()  # the set read or relaxed above is left as it was
+    settled[:, 1] = -depth + (settled[:, 1] + depth) * stretch
+    fluid_mass = still_mass * stretch
+    wall = kinds == 1
+    positions = np.vstack([settled, positions[wall]])
+    velocities = np.zeros_like(positions)
+    masses = np.concatenate([fluid_mass, masses[wall]])
+    kinds = np.concatenate([np.zeros(len(settled), dtype=kinds.dtype), kinds[wall]])
+    return positions, velocities, masses, kinds, masses / density

@@ -10,8 +10,6 @@ draws the paper's Figs. 2, 3 and 5: ``eta_centre.png``, ``snapshots.png``, ``ene
 from __future__ import annotations
 
 import argparse
-import dataclasses
-import json
 import math
 import os
 from collections.abc import Callable
@@ -22,18 +20,21 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .. import _core, geometry, options
-from ..analysis import surface, theory
+from ..analysis import surface
 from ..flags import COUNT, FINITE, NON_NEGATIVE, POSITIVE
-from ..options import FluidOptions, to_params
+from ..options import FluidOptions
 from . import relaxed_start as kept
 from .base import cells
-from .base import series as _series
 from .fluid import GRAVITY, FluidSceneSpec, fluid_options
+from .relaxed_start import relaxed_key, still_options
 from .standing_wave_plots import plots
+from .standing_wave_summary import RMS_WINDOWS, columns, probe, summary, wave_energy
+from .standing_wave_summary import accuracy as _accuracy  # noqa: F401 (tests import it here)
 
 __all__ = [
     "DEFAULTS",
     "PRESETS",
+    "RMS_WINDOWS",
     "StandingWave",
     "preset_parameters",
     "relaxed_key",
@@ -43,9 +44,6 @@ __all__ = [
 
 SNAPSHOT_TIMES = (0.3, 0.6, 0.9, 1.1, 1.7)
 """Times of the particle snapshots (the paper's Fig. 3), s."""
-
-RMS_WINDOWS = (3.4, 5.0)
-"""Upper ends of the windows ``[0, t_max]`` of the RMS errors against theory, s."""
 
 PRESETS = options.PRESETS
 """Named set-ups of the standing wave (``--preset``; :data:`hpm_rs.options.PRESETS`)."""
@@ -73,57 +71,6 @@ def preset_parameters(name: str, spacing: float, dt: float) -> dict[str, Any]:
     (:func:`preset_lattice`) of preset ``name`` at ``spacing`` and step ``dt``."""
     fluid = options.preset_options(name, spacing, dt, DENSITY)
     return {**fluid, "lattice": preset_lattice(name)}
-
-
-NOT_IN_KEY = ("free_surface", "integrator", "rest_density", "max_newton")
-"""The :class:`~hpm_rs.options.FluidOptions` fields left out of :func:`relaxed_key`: those
-the still water is relaxed with whatever the run uses (:func:`still_options`), and the
-Newton iterations' cap, which may end a relaxation but never changes the set it makes."""
-
-
-def still_options(opts: FluidOptions) -> FluidOptions:
-    """The options the still water is relaxed with: the run's, with the reference surface
-    (its rest densities the particles' own), and RATTLE."""
-    return dataclasses.replace(
-        opts, free_surface="reference", integrator="rattle", rest_density=None
-    )
-
-
-def relaxed_key(
-    opts: FluidOptions,
-    dim: int,
-    spacing: float,
-    dt: float,
-    depth: float,
-    wavelength: float,
-    walls: str,
-    density: float,
-    slab_layers: int,
-    relax_time: float,
-) -> str:
-    """The key of the relaxed still-water set of these parameters (the JSON object the
-    user cache and the package data file it under, :mod:`.relaxed_start`): every fluid
-    option but those of :data:`NOT_IN_KEY` (the still water is relaxed with the reference
-    surface and RATTLE whatever the run uses), the geometry, the step, the relaxation time
-    and the package version. Not the amplitude: the set is stretched to the wave
-    afterwards."""
-    physics = {k: v for k, v in to_params(opts).items() if k not in NOT_IN_KEY}
-    return json.dumps(
-        {
-            **physics,
-            "version": _core.__version__,
-            "dim": dim,
-            "spacing": spacing,
-            "dt": dt,
-            "depth": depth,
-            "wavelength": wavelength,
-            "walls": walls,
-            "density": density,
-            "slab_layers": slab_layers,
-            "relax_time": relax_time,
-        },
-        sort_keys=True,
-    )
 
 
 def standing_wave_simulation(
@@ -166,17 +113,8 @@ def standing_wave_simulation(
     square lattice under hydrostatic pressure is not a stable equilibrium of the discrete
     Lagrangian (``docs/method.md``); the relaxed set is much quieter.
 
-    ``relaxed_start`` names a ``.npz`` file that keeps the relaxed still-water set
-    (:mod:`.relaxed_start`): if it holds the set for these parameters, the relaxation is
-    skipped; otherwise the relaxation runs (continuing one kept there) and the file is
-    written. ``relax_progress(done, total)`` is called as the relaxation goes.
-    ``relaxed_from`` names the ``relaxed_start`` file of another run to take the set from;
-    its parameters must be these except for the solver's costs
-    (:data:`~.relaxed_start.SOLVER_ONLY_KEYS`), else a ``ValueError`` names those that
-    differ. Without it, the set of these parameters in the user cache
-    (:mod:`hpm_rs.io.cache`; ``HPM_RS_CACHE=off`` turns it off) or the package data is
-    taken, and a relaxation that ran is kept in the cache
-    (:func:`~.relaxed_start.look_up`).
+    ``relaxed_start`` (the file that keeps the relaxed set), ``relaxed_from`` and
+    ``relax_progress`` are those of :func:`~.relaxed_start.relaxed_still_water`.
     """
     opts = fluid_options(options, option_overrides, DEFAULTS)
     if relaxed_from is not None and lattice != "relaxed":
@@ -209,15 +147,17 @@ def standing_wave_simulation(
             raise ValueError(f"relax_time must be a non-negative time, got {relax_time}")
         # The still water is relaxed with the reference surface and RATTLE whatever the run
         # uses (still_options; those fields do not enter the key).
-        still_opts = still_options(opts)
         key = relaxed_key(
             opts, dim, spacing, dt, depth, wavelength, walls, density, slab_layers, relax_time
         )
-        cached = kept.look_up(key, dim, relaxed_start, relaxed_from)
-        if cached is not None:
-            settled, still_mass = cached
-        else:
-            still = standing_wave_simulation(
+        settled, still_mass = kept.relaxed_still_water(
+            key,
+            dim,
+            math.ceil(relax_time / dt),
+            relaxed_start,
+            relaxed_from,
+            relax_progress,
+            lambda: standing_wave_simulation(
                 dim,
                 spacing,
                 dt,
@@ -228,24 +168,12 @@ def standing_wave_simulation(
                 density=density,
                 slab_layers=slab_layers,
                 threads=threads,
-                options=still_opts,
-            )
-            kept.relax(still, math.ceil(relax_time / dt), relaxed_start, key, relax_progress)
-            still_kinds = np.asarray(still.kinds)
-            settled = np.asarray(still.positions, dtype=np.float64)[still_kinds == 0]
-            still_mass = np.asarray(still.masses, dtype=np.float64)[still_kinds == 0]
-            kept.keep(key, relaxed_start, settled, still_mass)
-        k = 2.0 * math.pi / wavelength
-        stretch = (depth + amplitude * np.cos(k * (settled[:, 0] + 0.5 * wavelength))) / depth
-        settled = settled.copy()  # the set read or relaxed above is left as it was
-        settled[:, 1] = -depth + (settled[:, 1] + depth) * stretch
-        fluid_mass = still_mass * stretch
-        wall = kinds == 1
-        positions = np.vstack([settled, positions[wall]])
-        velocities = np.zeros_like(positions)
-        masses = np.concatenate([fluid_mass, masses[wall]])
-        kinds = np.concatenate([np.zeros(len(settled), dtype=kinds.dtype), kinds[wall]])
-        volumes = masses / density
+                options=still_options(opts),
+            ),
+        )
+        positions, velocities, masses, kinds, volumes = kept.stretched_start(
+            settled, still_mass, positions, masses, kinds, amplitude, depth, wavelength, density
+        )
     return _core.Simulation(
         positions,
         velocities,
@@ -429,25 +357,10 @@ class StandingWave(FluidSceneSpec):
         return self.build(params)
 
     def start(self, sim: Any, params: dict[str, Any]) -> surface.SurfaceProbe:
-        info = dict(sim.info())
-        spacing = _info_float(info, "spacing", params["dx"])
-        support_radius = _info_float(info, "support_radius", params["support"] * spacing)
-        half = 1.5 * abs(params["amplitude"]) + 2.0 * support_radius
-        y_lo = max(-half, -params["depth"] + 0.5 * support_radius)
-        level = None
-        if params.get("lattice", "square") == "relaxed":
-            # Stretched columns hold exactly the volume under η0: the level at x = 0 is η0(0).
-            level = float(
-                theory.linear_eta(
-                    0.0, 0.0, params["amplitude"], params["depth"], params["wavelength"]
-                )
-            )
-        return surface.SurfaceProbe(
-            sim, params["depth"], y_lo, half, spacing=spacing, column_level=level
-        )
+        return probe(sim, params)
 
     def columns(self, sim: Any, params: dict[str, Any]) -> list[str]:
-        return _columns(int(sim.dim))
+        return columns(int(sim.dim))
 
     def sample(
         self, sim: Any, params: dict[str, Any], ctx: surface.SurfaceProbe
@@ -461,9 +374,7 @@ class StandingWave(FluidSceneSpec):
 
     def energy_scale(self, sim: Any, params: dict[str, Any]) -> float:
         """The wave energy ρgA²λ/4 (times the slab thickness in 3D)."""
-        e = theory.wave_energy(params["amplitude"], params["wavelength"], DENSITY)
-        info = dict(sim.info())
-        return e * _slab_thickness(info, argparse.Namespace(**params), int(sim.dim))
+        return wave_energy(sim, params, DENSITY)
 
     def snapshot_times(self, params: dict[str, Any]) -> tuple[float, ...]:
         return SNAPSHOT_TIMES
@@ -476,15 +387,7 @@ class StandingWave(FluidSceneSpec):
         rows: list[dict[str, float]],
         history: dict[str, NDArray[np.float64]],
     ) -> dict[str, Any]:
-        args = argparse.Namespace(**params)
-        info = dict(sim.info())
-        out: dict[str, Any] = {
-            "fluid_particles": int(sim.n_fluid),
-            "surface_estimator": ctx.as_dict() if ctx is not None else None,
-        }
-        out.update(_accuracy(args, rows))
-        out.update(_conservation(history, args, info, rows, int(sim.dim)))
-        return out
+        return summary(sim, params, ctx, rows, history, DENSITY)
 
     def plots(
         self,
@@ -495,110 +398,3 @@ class StandingWave(FluidSceneSpec):
         summary: dict[str, Any],
     ) -> list[str]:
         return plots(out, argparse.Namespace(**params), rows, snapshots, summary)
-
-
-def _info_float(info: dict[str, Any], key: str, default: float) -> float:
-    value = info.get(key)
-    return default if value is None else float(value)
-
-
-def _columns(dim: int) -> list[str]:
-    cols = [
-        "t",
-        "step",
-        "eta_centre",
-        "eta_centre_raw",
-        "e_kinetic",
-        "e_potential",
-        "e_total",
-        "momentum_x",
-        "momentum_y",
-    ]
-    if dim == 3:
-        cols.append("momentum_z")
-    cols.append("angular_momentum")
-    if dim == 3:
-        cols += ["angular_momentum_x", "angular_momentum_y"]
-    cols += [
-        "residual_max",
-        "residual_rms",
-        "constraint_energy",
-        "newton_iterations",
-        "solver_iterations",
-        "active_set_sweeps",
-        "active_constraints",
-        "rebuilt",
-    ]
-    return cols
-
-
-def _accuracy(args: argparse.Namespace, rows: list[dict[str, float]]) -> dict[str, Any]:
-    """RMS errors of ``eta_centre/A`` against the theories over ``[0, t_max]``."""
-    t = _series(rows, "t")
-    eta = _series(rows, "eta_centre")
-    amp, h, lam = args.amplitude, args.depth, args.wavelength
-    if t.size == 0 or amp == 0.0:
-        return {"rms_error_over_amplitude": None}
-    nonlinear = theory.nonlinear_reference(amp, h, lam)
-    out: dict[str, Any] = {}
-    for window in RMS_WINDOWS:
-        t_max = min(window, float(t[-1]))
-        entry: dict[str, Any] = {"t_max": t_max}
-        entry["linear"] = (
-            theory.rms_error(t, eta, t, theory.linear_eta(0.0, t, amp, h, lam), t_max) / amp
-        )
-        entry["second_order"] = (
-            theory.rms_error(t, eta, t, theory.second_order_eta(0.0, t, amp, h, lam), t_max) / amp
-        )
-        if nonlinear is not None:
-            entry["nonlinear"] = theory.rms_error(t, eta, *nonlinear, min(t_max, 5.0)) / amp
-        else:
-            entry["nonlinear"] = None
-        out[f"0-{window:g}s"] = entry
-    return {"rms_error_over_amplitude": out}
-
-
-def _slab_thickness(info: dict[str, Any], args: argparse.Namespace, dim: int) -> float:
-    if dim != 3:
-        return 1.0
-    if info.get("slab_thickness") is not None:
-        return _info_float(info, "slab_thickness", 1.0)
-    return args.slab_layers * _info_float(info, "spacing", args.dx)
-
-
-def _conservation(
-    hist: dict[str, NDArray[np.float64]],
-    args: argparse.Namespace,
-    info: dict[str, Any],
-    rows: list[dict[str, float]],
-    dim: int,
-) -> dict[str, Any]:
-    """Energy, momentum, residual and Newton statistics over every step (or every sample)."""
-    source = "steps" if hist.get("e_total", np.empty(0)).size else "samples"
-    if source == "samples":
-        hist = {k: _series(rows, k) for k in _columns(dim)}
-    e_wave = theory.wave_energy(args.amplitude, args.wavelength, DENSITY)
-    e_wave *= _slab_thickness(info, args, dim)
-    res: dict[str, Any] = {"statistics_over": source, "wave_energy": e_wave}
-    e = hist.get("e_total", np.empty(0))
-    if e.size and e_wave > 0:
-        rel = (e - e[0]) / e_wave
-        res["energy_error_max"] = float(np.nanmax(np.abs(rel)))
-        res["energy_error_final"] = float(rel[-1])
-    else:
-        res["energy_error_max"] = None
-    work = hist.get("constraint_energy", np.empty(0))
-    # The energy the constraints' residuals leave (Σ|λ g|), relative to the wave's: the
-    # bound on what stopping Newton at the tolerance costs in energy.
-    res["constraint_energy_max"] = (
-        float(np.nanmax(work)) / e_wave if work.size and e_wave > 0 else None
-    )
-    for key, name in (("momentum_x", "momentum_x_max"), ("residual_max", "residual_max_max")):
-        v = hist.get(key, np.empty(0))
-        res[name] = float(np.nanmax(np.abs(v))) if v.size else None
-    newton = hist.get("newton_iterations", np.empty(0))
-    step = hist.get("step", np.arange(newton.size, dtype=np.float64))
-    newton = newton[step > 0] if step.shape == newton.shape else newton
-    res["newton_iterations_mean"] = float(np.mean(newton)) if newton.size else None
-    res["newton_iterations_max"] = int(np.max(newton)) if newton.size else None
-    return res
