@@ -193,9 +193,8 @@ def standing_wave_simulation(
 
 
 def slab_layers(support: float, skin: float) -> int:
-    """The 3D slab's default layer count: 8, or the fewest that make the periodic slab wider
-    than twice the interaction radius ``support·(1 + skin)`` spacings (10 at support 4 and
-    skin 0.15), which the periodic neighbour search needs."""
+    """The 3D slab's default layers: 8, or the fewest wider than twice the interaction radius
+    ``support·(1 + skin)`` spacings that the periodic neighbour search needs (10 at 4, 0.15)."""
     return max(8, math.floor(2.0 * support * (1.0 + skin)) + 1)
 
 
@@ -276,11 +275,9 @@ class StandingWave(FluidSceneSpec):
             "wavelength": args.wavelength,
             **options.to_params(fluid),
             "walls": args.walls,
-            "slab_layers": (
-                slab_layers(fluid.support, fluid.skin)
-                if args.slab_layers is None
-                else args.slab_layers
-            ),
+            # (8 in 2D, where there is no slab: the relaxed starts are keyed with it.)
+            "slab_layers": args.slab_layers
+            or (slab_layers(fluid.support, fluid.skin) if args.dim == 3 else 8),
             "preset": args.preset,
             "lattice": preset_lattice(args.preset) if args.lattice is None else args.lattice,
             "relax_time": args.relax_time,
