@@ -316,11 +316,11 @@ def test_three_dimensional_standing_wave_steps() -> None:
     h = sim.diagnostics()
     assert sim.dim == 3
     assert h["residual_max"].max() <= 1e-10  # the Newton tolerance (measured 4.9e-11)
-    # Round-off at the measured steps (the first and the last: the deferred projection
-    # leaves the ones between unmeasured): measured 2.3e-15 and 4.8e-15.
-    assert np.isfinite(h["momentum_x"][[0, -1]]).all()
-    assert np.nanmax(np.abs(h["momentum_x"])) < 1e-12
-    assert np.nanmax(np.abs(h["momentum_z"])) < 1e-12
+    # Round-off at every step (the projection is made at every step: a NaN is a failure,
+    # not an unmeasured step): measured 2.3e-15 and 4.8e-15.
+    assert np.isfinite(h["momentum_x"]).all() and np.isfinite(h["momentum_z"]).all()
+    assert np.max(np.abs(h["momentum_x"])) < 1e-12
+    assert np.max(np.abs(h["momentum_z"])) < 1e-12
 
 
 def test_ctrl_c_stops_between_steps_and_keeps_a_good_state() -> None:
@@ -364,8 +364,8 @@ def test_fourth_order_composition_is_available_and_conserves() -> None:
     sim.step(10)
     h = sim.diagnostics()
     assert h["residual_max"].max() <= 1e-10  # the Newton tolerance (measured 7.8e-11)
-    assert np.isfinite(h["momentum_x"][-1])  # measured at the end of the call
-    assert np.nanmax(np.abs(h["momentum_x"])) < 1e-12  # round-off (measured 2.2e-14)
+    assert np.isfinite(h["momentum_x"]).all()  # measured at every step
+    assert np.max(np.abs(h["momentum_x"])) < 1e-12  # round-off (measured 2.2e-14)
     with pytest.raises(ValueError, match="integrator"):
         standing_wave_simulation(spacing=0.1, dt=4e-3, integrator="euler")
 
@@ -460,8 +460,8 @@ def test_relaxed_standing_wave_holds_the_water_under_the_initial_surface() -> No
     sim.step(10)
     d = sim.diagnostics()
     assert d["residual_max"].max() <= 1e-10  # the Newton tolerance (measured 7.1e-11)
-    assert np.isfinite(d["momentum_x"][-1])
-    assert np.nanmax(np.abs(d["momentum_x"])) < 1e-12  # round-off (measured 1.6e-14)
+    assert np.isfinite(d["momentum_x"]).all()
+    assert np.max(np.abs(d["momentum_x"])) < 1e-12  # round-off (measured 1.6e-14)
     with pytest.raises(ValueError, match="lattice"):
         standing_wave_simulation(spacing=dx, dt=4e-3, lattice="hexagonal")
     with pytest.raises(ValueError, match="relax_time"):
@@ -801,7 +801,7 @@ def test_the_deferred_projection_moves_the_particles_as_rattle_does() -> None:
     assert np.abs(every.positions - deferred.positions).max() < 2e-8
     assert np.abs(every.velocities - deferred.velocities).max() < 1e-6  # measured 2.1e-7
     e_every, e_deferred = every.diagnostics()["e_total"], deferred.diagnostics()["e_total"]
-    assert abs(e_every[-1] - e_deferred[-1]) < 1e-6 * abs(e_every[-1])
+    assert abs(e_every[-1] - e_deferred[-1]) < 1.2e-7  # J (measured 3.9e-8 J, of 1.1e4 J)
     # Inside the call nothing is measured; at its ends everything is.
     assert np.isnan(e_deferred[1:-1]).all() and np.isfinite(e_deferred[[0, -1]]).all()
     assert np.isfinite(e_every).all()
