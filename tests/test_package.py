@@ -13,7 +13,7 @@ ROOT = Path(__file__).resolve().parent.parent / "python" / "hpm_rs"
 
 LAYERS = [
     {"_core", "util", "geometry", "flags"},
-    {"options", "solids", "analysis"},
+    {"options", "presets", "solids", "analysis"},
     {"io"},
     {"scenes"},
     {"run", "plotting"},
