@@ -170,59 +170,21 @@ fn block(dir: &str, threads: usize) -> Res<()> {
     elastic(dir, "block", threads, input, material, dx, dt, 400)
 }
 
-fn square_input(dx: f64) -> BodyInput<2> {
-    let mut positions = Vec::new();
-    for j in 0..6 {
-        for i in 0..6 {
-            positions.push(Vector::<2>::new(1.0 + i as f64 * dx, j as f64 * dx));
-        }
-    }
-    let n = positions.len();
-    BodyInput {
-        velocities: positions
-            .iter()
-            .map(|x| Vector::<2>::new(-20.0 * (x[1] - 0.025), 20.0 * (x[0] - 1.025)))
-            .collect(),
-        masses: vec![1000.0 * dx * dx; n],
-        body: vec![0; n],
-        prescribed: vec![false; n],
-        positions,
-    }
-}
-
-fn drop_input(radius_cells: i32, dx: f64) -> hpm_core::ParticleInput<2> {
-    let mut positions = Vec::new();
-    let mut velocities = Vec::new();
-    for i in -radius_cells..=radius_cells {
-        for j in -radius_cells..=radius_cells {
-            let q = Vector::<2>::new(i as f64 * dx, j as f64 * dx);
-            if q.norm() <= radius_cells as f64 * dx {
-                positions.push(q);
-                velocities.push(Vector::<2>::new(0.3 - 2.0 * q[1], 0.1 + 2.0 * q[0]));
-            }
-        }
-    }
-    let n = positions.len();
-    hpm_core::ParticleInput {
-        positions,
-        velocities,
-        masses: vec![1000.0 * dx * dx; n],
-        kinds: vec![Kind::Fluid; n],
-        volumes: None,
-    }
-}
-
 fn coupled(dir: &str, threads: usize) -> Res<()> {
     use hpm_core::system::sum::Sum;
     use hpm_core::system::ConstrainedSystem;
     let dt = 2e-5;
     let mut cfg = Config::<2>::new(0.01, dt);
     cfg.threads = threads;
-    let fluid = Simulation::new(drop_input(5, 0.01), hpm_core::Domain::open(), cfg)?;
+    let fluid = Simulation::new(
+        hpm_core::scenes::spinning_drop(5, 0.01),
+        hpm_core::Domain::open(),
+        cfg,
+    )?;
     let mut ecfg = ElasticConfig::<2>::new(0.01, dt);
     ecfg.threads = threads;
     let material = Material::new(MaterialKind::IncompressibleNeoHookean, 1000.0, 2.0e6, 0.5)?;
-    let solid = ElasticSimulation::new(square_input(0.01), material, ecfg)?;
+    let solid = ElasticSimulation::new(hpm_core::scenes::spinning_square(0.01), material, ecfg)?;
     let (fs, f_state, options, _, pool) = fluid.into_engine().into_parts();
     let (es, e_state, ..) = solid.into_engine().into_parts();
     let q = Sum::join_positions(&fs, &es, &f_state.q, &e_state.q);

@@ -5,37 +5,17 @@ mod common;
 
 use common::spinning_drop;
 use hpm_core::system::elastic::ElasticSystem;
-use hpm_core::system::elastic::{BodyInput, Material, MaterialKind};
+use hpm_core::system::elastic::{Material, MaterialKind};
 use hpm_core::system::fluid::FluidSystem;
 use hpm_core::system::sum::Sum;
 use hpm_core::system::ConstrainedSystem;
 use hpm_core::Engine;
-use hpm_core::{Config, Domain, Integrator, Simulation, Vector};
+use hpm_core::{Config, Domain, Integrator, Simulation};
 use hpm_core::{ElasticConfig, ElasticSimulation};
 
 type Coupled = Engine<Sum<FluidSystem<2>, ElasticSystem<2>, 2>, 2>;
 
 const DT: f64 = 2e-5;
-
-fn square_input(dx: f64) -> BodyInput<2> {
-    let mut positions = Vec::new();
-    for j in 0..6 {
-        for i in 0..6 {
-            positions.push(Vector::<2>::new(1.0 + i as f64 * dx, j as f64 * dx));
-        }
-    }
-    let n = positions.len();
-    BodyInput {
-        velocities: positions
-            .iter()
-            .map(|x| Vector::<2>::new(-20.0 * (x[1] - 0.025), 20.0 * (x[0] - 1.025)))
-            .collect(),
-        masses: vec![1000.0 * dx * dx; n],
-        body: vec![0; n],
-        prescribed: vec![false; n],
-        positions,
-    }
-}
 
 fn coupled(threads: usize, integrator: Integrator) -> Coupled {
     let mut cfg = Config::<2>::new(0.01, DT);
@@ -46,7 +26,8 @@ fn coupled(threads: usize, integrator: Integrator) -> Coupled {
     ecfg.threads = threads;
     let material =
         Material::new(MaterialKind::IncompressibleNeoHookean, 1000.0, 2.0e6, 0.5).unwrap();
-    let solid = ElasticSimulation::new(square_input(0.01), material, ecfg).unwrap();
+    let solid =
+        ElasticSimulation::new(hpm_core::scenes::spinning_square(0.01), material, ecfg).unwrap();
     let (fs, f_state, options, _, pool) = fluid.into_engine().into_parts();
     let (es, e_state, ..) = solid.into_engine().into_parts();
     let q = Sum::join_positions(&fs, &es, &f_state.q, &e_state.q);

@@ -4,6 +4,53 @@ use crate::domain::Domain;
 use crate::error::{invalid, Result};
 use crate::front::fluid::{Kind, ParticleInput};
 use crate::math::Vector;
+use crate::system::elastic::BodyInput;
+
+/// A disc of fluid of `radius_cells` lattice cells in free space, spinning and drifting
+/// (a rigid rotation plus a translation: divergence free); 1000 kg/m³.
+pub fn spinning_drop(radius_cells: i32, dx: f64) -> ParticleInput<2> {
+    let mut positions = Vec::new();
+    let mut velocities = Vec::new();
+    for i in -radius_cells..=radius_cells {
+        for j in -radius_cells..=radius_cells {
+            let q = Vector::<2>::new(i as f64 * dx, j as f64 * dx);
+            if q.norm() <= radius_cells as f64 * dx {
+                positions.push(q);
+                velocities.push(Vector::<2>::new(0.3 - 2.0 * q[1], 0.1 + 2.0 * q[0]));
+            }
+        }
+    }
+    let n = positions.len();
+    ParticleInput {
+        positions,
+        velocities,
+        masses: vec![1000.0 * dx * dx; n],
+        kinds: vec![Kind::Fluid; n],
+        volumes: None,
+    }
+}
+
+/// A 6 × 6 lattice square of an elastic body at x = 1 m, spinning about its centre
+/// (20 rad/s); 1000 kg/m³.
+pub fn spinning_square(dx: f64) -> BodyInput<2> {
+    let mut positions = Vec::new();
+    for j in 0..6 {
+        for i in 0..6 {
+            positions.push(Vector::<2>::new(1.0 + i as f64 * dx, j as f64 * dx));
+        }
+    }
+    let n = positions.len();
+    BodyInput {
+        velocities: positions
+            .iter()
+            .map(|x| Vector::<2>::new(-20.0 * (x[1] - 0.025), 20.0 * (x[0] - 1.025)))
+            .collect(),
+        masses: vec![1000.0 * dx * dx; n],
+        body: vec![0; n],
+        prescribed: vec![false; n],
+        positions,
+    }
+}
 
 /// The paper's standing wave (§3(1)): depth `h`, wavelength `λ` = box width, periodic in x
 /// (and z in 3D), bottom wall at `y = −h`, initial surface `η0(x) = A cos(k(x + λ/2))`,
