@@ -45,22 +45,34 @@ def test_run_standing_wave(tmp_path: Path) -> None:
     assert len(rows) == 11  # t = 0, 0.005, ..., 0.05
     assert float(rows[0]["t"]) == 0.0
     assert float(rows[-1]["t"]) == pytest.approx(0.05)
-    # The centre elevation against the nonlinear solution: the estimator reads the square
-    # lattice's surface half a spacing low (its top particles' centres lie below η0), and
-    # from there the centre rises as the trough starts to fill (a wrong sign of gravity or
-    # of the pressure force would make it fall).
+    # The centre elevation against the nonlinear solution, from the default (accurate)
+    # preset's relaxed start: the estimator's offset is calibrated at t = 0 so that it
+    # reads the relaxed set's column level, η0(0) = −A, there (so eta[0] = ref[0] by
+    # construction); what is checked at t = 0 is that offset, the raw reading's distance
+    # from η0 (measured −1.03e-3 m, dx/39: the relaxed surface sits where η0 puts it).
+    # From there the centre rises as the trough starts to fill.
     from hpm_rs.analysis import theory
 
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["parameters"]["preset"] == "accurate"
+    assert summary["parameters"]["lattice"] == "relaxed"
+    assert abs(summary["surface_estimator"]["offset"]) < 3.1e-3  # measured 1.03e-3
     t = np.array([float(r["t"]) for r in rows])
     eta = np.array([float(r["eta_centre"]) for r in rows])
     ref = theory.nonlinear_eta(t)
-    assert abs(eta[0] - ref[0]) <= 0.5 * 0.04 + 1e-12  # measured 0.02 (dx/2)
+    assert eta[0] == pytest.approx(ref[0], abs=1e-12)
     rise, ref_rise = eta[-1] - eta[0], ref[-1] - ref[0]
-    # Measured: 2.34e-3 m against the nonlinear 3.75e-3 m (the lattice starts late).
-    assert 0.3 * ref_rise < rise < 1.5 * ref_rise
-    assert np.abs((eta - eta[0]) - (ref - ref[0])).max() < 3e-3  # measured 1.4e-3
+    # Measured: 3.721e-3 m against the nonlinear 3.747e-3 m (0.993 of it): the band is
+    # ±2 %, about 3× the measured 0.7 %. A period 12 % long (the reference read at
+    # t/1.12) rises 0.80 of it in these 0.05 s (the rise goes as (t/T)²), and the band
+    # must leave it out.
+    band = (0.98 * ref_rise, 1.02 * ref_rise)
+    slow = theory.nonlinear_eta(t / 1.12)
+    assert not band[0] < slow[-1] - slow[0] < band[1]
+    assert band[0] < rise < band[1]
+    # Measured 2.6e-5 m (the slow build: 7.5e-4 m at 0.05 s).
+    assert np.abs((eta - eta[0]) - (ref - ref[0])).max() < 8e-5
 
-    summary = json.loads((out / "summary.json").read_text())
     assert summary["error"] is None
     assert summary["steps"] == 50
     assert summary["particles"] > 0 and summary["fluid_particles"] > 0

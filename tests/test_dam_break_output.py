@@ -46,10 +46,13 @@ def test_front_moves_forward_and_leads_the_experiment(run_dir: Path) -> None:
         entry = cmp[series]
         assert entry["points"] >= 3
         # Inviscid and with no gate to lift, the computed front runs ahead of the
-        # measured one (as in Koshizuka & Oka's MPS). Measured at dx = a/10 to T = 2.48:
-        # mean 0.229 and 0.232 column widths ahead, RMS 0.236 and 0.242.
-        assert 0.1 < entry["mean_dZ"] < 0.35
-        assert entry["rms_dZ"] < 0.35
+        # measured one (as in Koshizuka & Oka's MPS). Measured at dx = a/10 to T = 2.48
+        # (the default, paper preset): mean 0.2285 and 0.2316 column widths ahead, RMS
+        # 0.2359 and 0.2422. Two-sided, ±0.03 (13 %) about them. (A kernel derivative
+        # off by a uniform factor moves neither: the multipliers absorb it,
+        # docs/broken-builds.md.)
+        assert 0.2 < entry["mean_dZ"] < 0.26
+        assert 0.205 < entry["rms_dZ"] < 0.27
 
 
 def test_no_particle_crosses_a_wall_and_pressure_is_unilateral(run_dir: Path) -> None:
@@ -220,5 +223,5 @@ def test_the_accurate_preset_gets_through_steps_whose_active_set_cycled() -> Non
         sweeps.append(sim.last_diagnostics()["active_set_sweeps"])
         # Unilateral: no particle denser than its rest density beyond the tolerance.
         excess = sim.density[fluid] / sim.rest_density[fluid] - 1.0
-        assert excess.max() < 1e-7  # measured up to 9.9e-9
+        assert excess.max() < 3e-8  # measured up to 9.99e-9 (the tolerance is 1e-8)
     assert max(sweeps) > 25, "no step needed the frozen releases: the test lost its case"

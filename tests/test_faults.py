@@ -9,7 +9,6 @@ import json
 import resource
 import subprocess
 import sys
-import time
 import zipfile
 from pathlib import Path
 
@@ -42,12 +41,19 @@ def _one_error_line(capsys: pytest.CaptureFixture[str]) -> str:
     ],
 )
 def test_absurd_sizes_are_refused_before_any_work(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str], argv: list[str], words: str
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+    argv: list[str],
+    words: str,
 ) -> None:
-    started = time.perf_counter()
+    # Refused from the estimate alone: no scene is built (the old attempts allocated for
+    # minutes while building).
+    built = []
+    for spec in scenes.SCENES.values():
+        monkeypatch.setattr(type(spec), "build_in", lambda self, *a, **k: built.append(self.name))
     assert cli.main([*argv, "--quiet", "--out", str(tmp_path / "x")]) == 2
-    # Measured: 0.02–0.1 s (the estimate only); the old attempts allocated for minutes.
-    assert time.perf_counter() - started < 5.0
+    assert built == []
     line = _one_error_line(capsys)
     assert words in line and "memory" in line
     assert not (tmp_path / "x").exists()  # refused before the folder was made
@@ -212,7 +218,9 @@ def test_resume_checks_the_stored_parameters(
     assert cli.main(["resume", str(out), "--t-end", "0.04", "--quiet"]) == 0
 
 
-def test_a_scene_files_inputs_live_in_its_run_folder(tmp_path: Path) -> None:
+def test_a_scene_files_inputs_live_in_its_run_folder(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     # Particle files are copied into the run folder; a checkpoint naming one outside it
     # is refused instead of opened.
     np.savez(tmp_path / "block.npz", positions=np.array([[x, y] for x in np.arange(0.005, 0.1, 0.01)
@@ -228,10 +236,23 @@ def test_a_scene_files_inputs_live_in_its_run_folder(tmp_path: Path) -> None:
     (tmp_path / "block.npz").unlink()  # the folder alone resumes
     assert cli.main(["resume", str(out), "--t-end", "0.01", "--quiet"]) == 0
     ck = load_checkpoint(out / CHECKPOINT)
-    files = ck["meta"]["parameters"]["particle_files"]
-    files[0]["file"] = str(tmp_path / "elsewhere.npz")
+    clean = (out / CHECKPOINT).read_bytes()
+    # The file named exists and holds the run's own particles, so a build that opened it
+    # would resume (exit 0): only the refusal exits 2.
+    (tmp_path / "elsewhere.npz").write_bytes((out / "inputs" / "00-block.npz").read_bytes())
+    capsys.readouterr()
+    for name in (str(tmp_path / "elsewhere.npz"), "../elsewhere.npz", "inputs/../../elsewhere.npz"):
+        files = ck["meta"]["parameters"]["particle_files"]
+        files[0]["file"] = name
+        (out / CHECKPOINT).write_bytes(clean)
+        _rewrite_meta(out / CHECKPOINT, particle_files=files)
+        assert cli.main(["resume", str(out), "--t-end", "0.02", "--quiet"]) == 2, name
+        assert "outside its run folder" in _one_error_line(capsys), name
+    # The same file inside the run folder resumes.
+    files[0]["file"] = "inputs/00-block.npz"
+    (out / CHECKPOINT).write_bytes(clean)
     _rewrite_meta(out / CHECKPOINT, particle_files=files)
-    assert cli.main(["resume", str(out), "--t-end", "0.02", "--quiet"]) == 2
+    assert cli.main(["resume", str(out), "--t-end", "0.02", "--quiet"]) == 0
 
 
 # ---- one catch-all ---------------------------------------------------------------------------

@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 import os
 from collections import Counter
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -113,7 +114,7 @@ def valid_scenes(draw: Any) -> dict[str, Any]:
         kw[key] = draw(extra[key])
     velocities = draw(hnp.arrays(np.float64, (n, d), elements=st.floats(-0.1, 0.1)))
     masses = draw(hnp.arrays(np.float64, (n,), elements=st.floats(1.0, 20.0)))
-    return {"args": (g, velocities, masses, kinds), "kw": kw}
+    return {"args": (g, velocities, masses, kinds), "kw": kw, "valid": True}
 
 
 @st.composite
@@ -170,7 +171,7 @@ def scenes(draw: Any) -> dict[str, Any]:
             kw[key] = draw(strategy)
     if "threads" in kw and kw["threads"] > 8:
         kw["threads"] = draw(st.sampled_from([kw["threads"], 1]))
-    return {"args": (positions, velocities, masses, kinds), "kw": kw}
+    return {"args": (positions, velocities, masses, kinds), "kw": kw, "valid": False}
 
 
 def _exercise(sim: _core.Simulation) -> None:
@@ -183,20 +184,26 @@ def _exercise(sim: _core.Simulation) -> None:
 
 
 def _construct_and_step(scene: dict[str, Any]) -> str:
+    """What became of ``scene``: refused, built but failed to step, or stepped (with the
+    exception's class, and "(valid)" for a scene of ``valid_scenes``)."""
+    valid = " (valid)" if scene["valid"] else ""
     try:
         sim = _simulation(scene["args"], scene["kw"])
     except CLEAR as exc:
         event(f"refused: {type(exc).__name__}")
         assert str(exc), "an exception without a message"
-        return "refused"
+        # A scene of ``valid_scenes`` is valid input: the constructor may fail to solve
+        # for its first multipliers (a SimulationError), never refuse it as bad input.
+        assert not (scene["valid"] and not isinstance(exc, SimulationError)), exc
+        return f"refused: {type(exc).__name__}{valid}"
     try:
         _exercise(sim)
         event("built and stepped")
-        outcome = "stepped"
+        outcome = f"stepped{valid}"
     except CLEAR as exc:
         event(f"built, step failed: {type(exc).__name__}")
         assert str(exc)
-        outcome = "built"
+        outcome = f"built, step failed: {type(exc).__name__}{valid}"
     # whatever happened, the simulation reports a finite state or a clear failure
     assert np.isfinite(sim.positions).all()
     return outcome
@@ -211,11 +218,22 @@ def test_construction_and_stepping_never_crash() -> None:
         outcomes[_construct_and_step(scene)] += 1
 
     run()
-    # A generator whose every example is refused would test only the refusals: enough of
-    # them must be built and stepped (measured with the CI's 150 derandomised examples: 18
-    # built and stepped, 132 refused).
+    # A generator whose every example is refused would test only the refusals, and one
+    # that never reaches a refusal of some kind would not test that kind: a floor on each
+    # outcome, about a third of its share measured with the CI's 150 derandomised
+    # examples (101 refused with a ValueError, 14 with a TypeError, 2 with an
+    # OverflowError, 19 valid scenes whose first solve fails (SolverError), 14 valid ones
+    # built and stepped; none built that then failed to step).
     total = sum(outcomes.values())
-    assert outcomes["stepped"] >= 0.05 * total, dict(outcomes)
+    floors = {
+        "stepped (valid)": 0.03,  # measured 14/150 = 0.093
+        "refused: ValueError": 0.22,  # measured 0.67
+        "refused: TypeError": 0.03,  # measured 0.093
+        "refused: OverflowError": 0.004,  # measured 0.013 (2 of 150: at least 1)
+        "refused: SolverError (valid)": 0.04,  # measured 0.13
+    }
+    for outcome, share in floors.items():
+        assert outcomes[outcome] >= share * total, (outcome, dict(outcomes))
 
 
 @st.composite
@@ -267,8 +285,8 @@ def _degenerate_lattice(case: dict[str, Any]) -> str:
     except CLEAR as exc:
         event(f"refused: {type(exc).__name__}")
         assert str(exc)
-        return "refused"
-    for _ in range(3):
+        return f"refused: {type(exc).__name__}"
+    for k in range(3):
         before = (sim.step_count, sim.positions.copy(), sim.velocities.copy())
         try:
             sim.step(1)
@@ -278,7 +296,7 @@ def _degenerate_lattice(case: dict[str, Any]) -> str:
             assert sim.step_count == before[0]
             assert np.array_equal(sim.positions, before[1])
             assert np.array_equal(sim.velocities, before[2])
-            break
+            return "rolled back" if k == 0 else "stepped, then rolled back"
         assert np.isfinite(sim.positions).all() and np.isfinite(sim.velocities).all()
     return "stepped"
 
@@ -292,9 +310,20 @@ def test_degenerate_lattices_fail_cleanly_and_keep_the_last_good_state() -> None
         outcomes[_degenerate_lattice(case)] += 1
 
     run()
-    # Most of these lattices are valid enough to build, so the rollback is exercised
-    # (measured with the CI's 150 examples: 77 built and stepped, 73 refused).
-    assert outcomes["stepped"] >= 0.25 * sum(outcomes.values()), dict(outcomes)
+    # Most of these lattices are valid enough to build, and enough of those fail their
+    # first step that the rollback is exercised. A floor on each outcome, about a third
+    # of its share measured with the CI's 150 derandomised examples: 64 stepped three
+    # times, 31 failed their first step and were rolled back, 44 refused with a
+    # ValueError and 11 with a SolverError (none failed after a good step).
+    total = sum(outcomes.values())
+    floors = {
+        "stepped": 0.14,  # measured 64/150 = 0.43
+        "rolled back": 0.07,  # measured 0.21
+        "refused: ValueError": 0.1,  # measured 0.29
+        "refused: SolverError": 0.024,  # measured 0.073
+    }
+    for outcome, share in floors.items():
+        assert outcomes[outcome] >= share * total, (outcome, dict(outcomes))
 
 
 @pytest.fixture(scope="module")
@@ -472,17 +501,12 @@ def scene_texts(draw: Any) -> str:
 SCENE_EXAMPLES = int(os.environ.get("HPM_FUZZ_SCENES", "2000"))
 
 
-@settings(
-    max_examples=SCENE_EXAMPLES,
-    deadline=None,
-    suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
-    derandomize=SCENE_EXAMPLES <= 2000,  # CI: the same examples every run
-)
-@given(text=scene_texts())
-def test_the_scene_loader_names_every_problem(text: str, tmp_path_factory: Any) -> None:
+def _load_build_and_step(text: str, folder: Path) -> str:
+    """What became of a scene file holding ``text``: refused by the loader (one line that
+    names the file), loaded but refused by the builder or the core, or built and stepped."""
     from hpm_rs.scenes import SceneFileError, load_scene
 
-    path = tmp_path_factory.mktemp("scene") / "scene.toml"
+    path = folder / "scene.toml"
     path.write_text(text, encoding="utf-8")
     try:
         loaded = load_scene(path)
@@ -490,12 +514,36 @@ def test_the_scene_loader_names_every_problem(text: str, tmp_path_factory: Any) 
         event("refused")
         msg = str(exc)
         assert msg.startswith(str(path)) and "\n" not in msg, msg
-        return
+        return "refused"
     event("loaded")
     try:
         sim = loaded.spec.build(loaded.params)
         sim.step(1)
-        event("built and stepped")
     except CLEAR as exc:
         event(f"loaded, build or step failed: {type(exc).__name__}")
         assert str(exc)
+        return "loaded, build or step failed"
+    event("built and stepped")
+    return "built and stepped"
+
+
+def test_the_scene_loader_names_every_problem(tmp_path_factory: pytest.TempPathFactory) -> None:
+    outcomes: Counter[str] = Counter()
+
+    @settings(
+        max_examples=SCENE_EXAMPLES,
+        deadline=None,
+        suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
+        derandomize=SCENE_EXAMPLES <= 2000,  # CI: the same examples every run
+    )
+    @given(text=scene_texts())
+    def run(text: str) -> None:
+        outcomes[_load_build_and_step(text, tmp_path_factory.mktemp("scene"))] += 1
+
+    run()
+    # A floor on what was exercised, about a third of each share measured with the CI's
+    # 2,000 derandomised files: 1,903 refused by the loader, 97 loaded, built and stepped
+    # (none loaded that the builder or the core then refused).
+    total = sum(outcomes.values())
+    assert outcomes["refused"] >= 0.3 * total, dict(outcomes)  # measured 0.95
+    assert outcomes["built and stepped"] >= 0.016 * total, dict(outcomes)  # measured 0.049

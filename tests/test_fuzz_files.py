@@ -14,6 +14,7 @@ import json
 import os
 import shutil
 import zipfile
+from collections import Counter
 from pathlib import Path
 from typing import Any
 
@@ -134,21 +135,12 @@ def _mutate(path: Path, kind: str, data: st.DataObject) -> None:
     _write(path, members)
 
 
-@settings(
-    max_examples=EXAMPLES,
-    deadline=None,
-    derandomize=EXAMPLES <= 2000,  # CI: the same examples every run
-    suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
-)
-@given(mutation=mutations())
-def test_a_crafted_checkpoint_resumes_or_is_refused_in_one_line(
-    base: Path,
-    tmp_path_factory: pytest.TempPathFactory,
-    capsys: pytest.CaptureFixture[str],
-    mutation: tuple[str, Any],
-) -> None:
-    kind, data = mutation
-    out = tmp_path_factory.mktemp("fuzz") / "run"
+def _resume_crafted(
+    base: Path, folder: Path, capsys: pytest.CaptureFixture[str], kind: str, data: Any
+) -> str:
+    """Resumes a copy of ``base`` in ``folder`` whose checkpoint got mutation ``kind``;
+    "resumed" or "refused"."""
+    out = folder / "run"
     shutil.copytree(base, out)
     _mutate(out / CHECKPOINT, kind, data)
     capsys.readouterr()
@@ -158,10 +150,59 @@ def test_a_crafted_checkpoint_resumes_or_is_refused_in_one_line(
     assert code in (0, 2), (kind, code, err)
     if kind == "none":
         assert code == 0, err
-    if code == 2:
-        assert len(err) == 1 and err[0].startswith("hpm-rs: error:"), (kind, err)
-        event(f"{kind}: refused")
-    else:
-        event(f"{kind}: resumed")
     # Nothing written beside the run folder.
     assert {p.name for p in out.parent.iterdir()} == before
+    if code == 2:
+        assert len(err) == 1 and err[0].startswith("hpm-rs: error:"), (kind, err)
+        # Refused by a check, not by a core panic that the run loop's catch-all turned
+        # into one line.
+        assert "PanicException" not in err[0], (kind, err)
+        event(f"{kind}: refused")
+        return "refused"
+    event(f"{kind}: resumed")
+    return "resumed"
+
+
+def test_a_crafted_checkpoint_resumes_or_is_refused_in_one_line(
+    base: Path,
+    tmp_path_factory: pytest.TempPathFactory,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    outcomes: Counter[tuple[str, str]] = Counter()
+
+    @settings(
+        max_examples=EXAMPLES,
+        deadline=None,
+        derandomize=EXAMPLES <= 2000,  # CI: the same examples every run
+        suppress_health_check=[HealthCheck.too_slow],
+    )
+    @given(mutation=mutations())
+    def run(mutation: tuple[str, Any]) -> None:
+        kind, data = mutation
+        folder = tmp_path_factory.mktemp("fuzz")
+        outcomes[kind, _resume_crafted(base, folder, capsys, kind, data)] += 1
+
+    run()
+    # A floor on what was exercised, about a third of each share measured with the CI's
+    # 2,000 derandomised examples (the examples follow the base checkpoint's bytes, so the
+    # counts move when its layout does; the floors take the lower of two layouts'). Refused
+    # (measured): flip 657, parameter 310, forge 282, meta 232, replace 146, truncate 131,
+    # noise 118, drop 24. Mutated and still resumed (flip 30, meta 29, drop 26, forge 11,
+    # parameter 2, replace 1: a bit or an entry the resume does not read, a member it can
+    # do without): 99. The untouched control: 1.
+    total = sum(outcomes.values())
+    refused = {
+        "flip": 0.11,  # measured 657/2000 = 0.33 (716 with the layout of 6cb09fb)
+        "parameter": 0.046,  # measured 0.155 (276)
+        "forge": 0.043,  # measured 0.141 (260)
+        "meta": 0.039,  # measured 0.116 (232)
+        "replace": 0.022,  # measured 0.073 (135)
+        "truncate": 0.022,  # measured 0.066 (130)
+        "noise": 0.018,  # measured 0.059 (109)
+        "drop": 0.004,  # measured 0.012 (24)
+    }
+    for kind, share in refused.items():
+        assert outcomes[kind, "refused"] >= share * total, (kind, dict(outcomes))
+    resumed = sum(n for (kind, how), n in outcomes.items() if how == "resumed" and kind != "none")
+    assert resumed >= 0.016 * total, dict(outcomes)  # measured 99/2000 = 0.05 (117)
+    assert outcomes["none", "resumed"] >= 1, dict(outcomes)  # measured 1

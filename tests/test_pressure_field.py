@@ -32,6 +32,23 @@ def _roughness(q: NDArray[np.float64], x: NDArray[np.float64], radius: float) ->
     return float(np.sqrt(np.mean(np.square(res))))
 
 
+def _shepard_average(sim) -> NDArray[np.float64]:
+    """``Σ_j V_j λ_j f(r_ij) / Σ_j V_j f(r_ij)`` over the fluid particles ``j`` within the
+    support (``i`` included), computed here from the positions, the volumes ``m/ρ0`` and
+    the raw multipliers with the Wendland C2 shape ``(1 − r/R)⁴ (1 + 4r/R)`` (its
+    normalisation cancels); walls 0."""
+    assert sim.info()["kernel"] == "wendland_c2" and not any(sim.info()["periodic"])
+    fluid = sim.kinds == 0
+    q = sim.positions[fluid]
+    vol = sim.masses[fluid] / sim.rest_density[fluid]
+    lam = sim.pressure[fluid]
+    s = np.linalg.norm(q[:, None, :] - q[None, :, :], axis=2) / sim.info()["support_radius"]
+    w = np.where(s < 1.0, (1.0 - s) ** 4 * (1.0 + 4.0 * s), 0.0) * vol[None, :]
+    out = np.zeros(sim.n_particles)
+    out[fluid] = (w @ lam) / w.sum(axis=1)
+    return out
+
+
 @pytest.fixture(scope="module")
 def stepped():
     sim = _dam_break()
@@ -54,6 +71,11 @@ def test_smoothed_pressure_is_a_finite_non_negative_field_beside_the_raw_one(ste
     assert smooth[fluid].min() >= -1e-12 * scale
     # Within the range of the multipliers it averages.
     assert smooth[fluid].max() <= scale * (1.0 + 1e-12)
+    # The kernel average computed here, independently: the same to round-off (measured
+    # 2.3e-16 of the largest multiplier; bound: the rounding of a sum of its ~20 terms
+    # in another order, 20 ε = 4.4e-15, with margin). A wrong kernel, a missing self
+    # term or a wall in the sums is off by percents.
+    assert np.abs(smooth - _shepard_average(sim)).max() < 1e-14 * scale
 
 
 def test_smoothed_pressure_is_much_less_speckled_than_the_raw_multipliers(stepped) -> None:
@@ -78,5 +100,9 @@ def test_reading_the_smoothed_pressure_leaves_the_run_unchanged() -> None:
     assert np.array_equal(read.positions, unread.positions)
     assert np.array_equal(read.velocities, unread.velocities)
     assert np.array_equal(read.pressure, unread.pressure)
-    # Reading twice gives the same bits.
-    assert np.array_equal(read.pressure_smoothed, read.pressure_smoothed)
+    # What it reads is the kernel average of the multipliers at the current positions
+    # (computed here independently: measured 2.3e-16 of the largest multiplier, bound as
+    # above), and a second read gives the same bits.
+    first = read.pressure_smoothed
+    assert np.abs(first - _shepard_average(read)).max() < 1e-14 * float(read.pressure.max())
+    assert np.array_equal(read.pressure_smoothed, first)

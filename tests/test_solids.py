@@ -74,13 +74,38 @@ def test_forces_are_gradients_of_the_energy_through_the_binding() -> None:
 
 def test_spinning_plate_conserves_momenta_and_energy(tmp_path: Path) -> None:
     s = _run("spinning-plate", tmp_path, dx=0.01, t_end=0.02, samples=50)
+    # The reference: the rigid rotation at ω = 50 rad/s it starts in. Its angular
+    # momentum is ω Σ m r² over the cell centres of the 10 × 10 lattice of the 0.1 m
+    # square, ρ ω s⁴/6 (1 − (dx/s)²) exactly, and its energy ½ ω L (all kinetic, the
+    # square unstrained). Measured: L0 to 1.8e-15, E0 to 2e-16.
+    omega, side, dx = 50.0, 0.1, 0.01
+    l_rigid = 1000.0 * omega * side**4 / 6.0 * (1.0 - (dx / side) ** 2)
+    assert s["angular_momentum_initial"] == pytest.approx(l_rigid, rel=1e-12)
     # Round-off: measured 2.3e-15 of L, and 3.0e-16 of the momentum scale L/(0.05 m).
     assert s["angular_momentum_drift_rel"] < 1e-12
     assert s["momentum_drift_abs"] < 1e-13 * abs(s["angular_momentum_initial"]) / 0.05
-    # Störmer-Verlet: bounded O(dt²) energy error (measured 1.07e-6 at the CFL-0.3 step).
+    # Störmer-Verlet: bounded O(dt²) energy error (measured 1.07e-6 at the CFL-0.3 step),
+    # about the rigid rotation's ½ ω L.
     assert s["energy_error_max_rel"] < 3.2e-6
     with open(tmp_path / "timeseries.csv") as fh:
         rows = list(csv.DictReader(fh))
+    e_rigid = 0.5 * omega * l_rigid
+    assert float(rows[0]["e_total"]) == pytest.approx(e_rigid, rel=1e-12)
+    assert max(abs(float(r["e_total"]) / e_rigid - 1.0) for r in rows) < 3.2e-6
+    # The motion is the rigid rotation's, up to the centrifugal stretch: every particle
+    # within 0.006 dx of R(ωt) q0 (measured; bound 0.02 dx), and the mean angle lags ωt
+    # by the stretch's share of the inertia, 9.1e-4 of it over 0.02 s (measured; its
+    # sign is set by the stretch, which only slows the rotation; bound 2.7e-3).
+    sim = scenes.spinning_plate_simulation(dx=dx, dt=_step("spinning-plate", dx=dx))
+    q0 = sim.positions.copy()
+    for _ in range(10):
+        sim.step(43)
+        c, si = math.cos(omega * sim.time), math.sin(omega * sim.time)
+        rigid = q0 @ np.array([[c, si], [-si, c]])
+        assert np.abs(sim.positions - rigid).max() < 0.02 * dx
+    q = sim.positions
+    angle = math.atan2(np.sum(q0[:, 0] * q[:, 1] - q0[:, 1] * q[:, 0]), np.sum(q0 * q))
+    assert -2.7e-3 < angle / (omega * sim.time) - 1.0 < 0.0
     assert {"e_kinetic", "e_strain", "angular_momentum_z", "e_total"} <= set(rows[0])
     assert (tmp_path / "angular_momentum.png").stat().st_size > 0
     assert json.loads((tmp_path / "summary.json").read_text())["scene"] == "spinning-plate"
@@ -126,23 +151,40 @@ def test_block_dropped_on_a_wall_bounces_conservatively() -> None:
     assert 3.2 < errors[0] / errors[1] < 4.8, errors
 
 
+def _beam_period(length: float, thickness: float, rho: float, e: float, nu: float) -> float:
+    """The clamped-free Euler–Bernoulli beam's first period under plane strain (modulus
+    E/(1 − ν²)), with kL the first root of cos kL cosh kL = −1 found here by bisection."""
+    lo, hi = 1.0, 3.0  # cos x cosh x + 1: +1.8 at 1, −9.0 at 3, one root between
+    for _ in range(100):
+        mid = 0.5 * (lo + hi)
+        if (math.cos(mid) * math.cosh(mid) + 1.0) > 0.0:
+            lo = mid
+        else:
+            hi = mid
+    k = 0.5 * (lo + hi) / length
+    return 2.0 * math.pi / math.sqrt(e * thickness**2 * k**4 / (12.0 * rho * (1.0 - nu**2)))
+
+
 def test_oscillating_plate_period_converges_to_thin_plate_theory(tmp_path: Path) -> None:
     # Measured (neo-Hookean, hourglass 0.1, CFL 0.3): T/T_theory = 1.257 (4 layers through
     # the thickness), 1.123 (6), 1.052 (10): convergence from above. CI economy: CFL 0.5
     # (the period is the same to 4e-4) and 0.5 s (three crossings), which measure
-    # T/T_theory = 1.2567 (4 layers) and 1.1228 (6): errors 0.2567 and 0.1228, a ratio of
+    # T/T_beam = 1.2568 (4 layers) and 1.1229 (6): errors 0.2568 and 0.1229, a ratio of
     # 2.09 (order 1.8 in the layer count). Asserted: the error at 6 layers within ±10 % of
     # the measured one, and the ratio in a band that fails for first order (1.5) and for
     # third (3.4).
+    t_beam = _beam_period(0.2, 0.02, 1000.0, 2.0e6, 0.3975)  # kL = 1.87510, 0.254032 s
     runs = {}
     for n in (4, 6):
         dt = _step("oscillating-plate", cfl=0.5, dx=0.02 / n)
         runs[n] = _run("oscillating-plate", tmp_path / f"l{n}", dx=0.02 / n, dt=dt, t_end=0.5)
     r4, r6 = runs[4], runs[6]
-    e4, e6 = r4["period_ratio"] - 1, r6["period_ratio"] - 1
-    assert 0.11 < e6 < 0.135, r6["period_ratio"]
+    e4, e6 = r4["period_measured"] / t_beam - 1, r6["period_measured"] / t_beam - 1
+    assert 0.11 < e6 < 0.135, e6
     assert 1.7 < e4 / e6 < 2.5, (e4, e6)
-    assert r6["period_theory"] == pytest.approx(0.25406, rel=1e-4)
+    # The scene's theory rounds kL to 1.875: measured 1.1e-4 long (bound 3.3e-4).
+    assert r6["period_theory"] == pytest.approx(t_beam, rel=3.3e-4)
+    assert r6["period_ratio"] == pytest.approx(r6["period_measured"] / r6["period_theory"])
     assert r6["tip_velocity_initial"] == pytest.approx(0.05 * r6["c0"])
     assert r6["energy_error_max_rel"] < 3.5e-5  # measured 1.11e-5
     with open(tmp_path / "l6" / "timeseries.csv") as fh:
@@ -167,8 +209,20 @@ def test_colliding_rings_bounce_without_interpenetration(tmp_path: Path) -> None
     assert s["min_distance_over_dx"] > 0.5  # measured 0.81
     assert s["min_jacobian"] > 0.5  # no tensile break-up or inversion (measured 0.92)
     assert s["contact_pairs_max"] > 0  # measured 42
-    # Measured: 0.780 (the rest of the kinetic energy rings on as vibration).
-    assert 0.74 < s["restitution"] < 0.82, s["restitution"]
+    # The restitution (the rest of the kinetic energy rings on as vibration) against the
+    # same collision at half the step, a solution converged by another route: measured
+    # 0.78040 and 0.78008, a difference of 3.1e-4 (second order: the step's own error
+    # is 4.2e-4; bound 1.3e-3, about 3× it). Its value, two-sided about the measured
+    # 0.7804 by 0.004 (ten times the step's error): the shear modulus × 1.2 gave 0.786.
+    half = _run(
+        "colliding-rings",
+        tmp_path / "half",
+        dx=0.0025,
+        dt=0.5 * _step("colliding-rings", dx=0.0025),
+        samples=200,
+    )
+    assert abs(s["restitution"] - half["restitution"]) < 1.3e-3, half["restitution"]
+    assert 0.7764 < s["restitution"] < 0.7844, s["restitution"]
     with open(tmp_path / "timeseries.csv") as fh:
         rows = list(csv.DictReader(fh))
     # Equal and opposite centre-of-mass velocities: the total momentum is kept through the
@@ -356,6 +410,40 @@ def test_the_elastic_scenes_take_the_fourth_order_integrator(tmp_path: Path) -> 
     assert cli.main(bad) == 2
 
 
+def _boundary_area(reference: np.ndarray, q: np.ndarray) -> float:
+    """The area of the polygon through the outer ring of a square lattice's particles
+    (found, and ordered by angle, in the ``reference`` positions) at positions ``q``."""
+    c = reference.mean(axis=0)
+    h = np.abs(reference - c).max()
+    ring = np.nonzero(np.isclose(np.abs(reference - c).max(axis=1), h))[0]
+    ring = ring[np.argsort(np.arctan2(*(reference[ring] - c).T[::-1]))]
+    x, y = q[ring].T
+    return 0.5 * abs(float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
+
+
+def test_incompressible_block_keeps_the_area_its_boundary_encloses() -> None:
+    # An independent measure of the volume the constraint J_i = 1 is to hold: the area of
+    # the polygon through the boundary particles, against the exact initial area — the
+    # (0.1 − dx)² = 0.095² m² between the outer particles' centres, which the stretch
+    # x·1.2, y/1.2 keeps. Measured over 0.015 s: within 7.7e-5 of it (bound 2.5e-4); the
+    # compressible neo-Hookean block (ν 0.3975) released from the same stretch changes it
+    # by 6.7e-2.
+    ref = solids.rectangle((-0.05, -0.05), (0.05, 0.05), 0.005).positions
+    exact = 0.095**2
+    dt = _step("incompressible-block")
+    for material, low, high in (
+        ("incompressible_neo_hookean", 0.0, 2.5e-4),
+        ("neo_hookean", 2e-2, 1.0),  # measured 6.7e-2: the measure sees a volume change
+    ):
+        sim = scenes.incompressible_block_simulation(dt=dt, material=material)
+        assert _boundary_area(ref, sim.positions) == pytest.approx(exact, rel=1e-14)
+        worst = 0.0
+        for _ in range(134):
+            sim.step(2)
+            worst = max(worst, abs(_boundary_area(ref, sim.positions) / exact - 1.0))
+        assert low <= worst < high, (material, worst)
+
+
 def test_incompressible_block_holds_its_volume_and_oscillates_back(tmp_path: Path) -> None:
     # An incompressible neo-Hookean square released from the stretch x·1.2, y/1.2: RATTLE
     # keeps every J_i = 1 to the Newton tolerance at every step, the energy error is
@@ -374,10 +462,14 @@ def test_incompressible_block_holds_its_volume_and_oscillates_back(tmp_path: Pat
     assert s["energy_error_max_rel"] < 7e-3
     ratio = s["energy_error_max_rel"] / runs[0.5]["energy_error_max_rel"]
     assert 3.2 < ratio < 4.8, ratio
-    # Measured: width 0.114 m at release, 0.083 m at its narrowest, never wider than at
-    # release.
+    # Measured: width 0.114 m at release, 0.083267 m at its narrowest (0.083257 m at
+    # half the step: converged in dt to 1.0e-5 m; bound 3e-5 m), never wider than at
+    # release. The narrowest width, two-sided: past the reference width 0.095 m, and not
+    # past 0.095/1.2 m, where a homogeneous swing that kept all its energy would turn
+    # (W = μ/2 (λ² + λ⁻² − 2) is the same at the stretches 1.2 and 1/1.2).
     assert s["width_initial"] == pytest.approx(1.2 * 0.095)
-    assert s["width_min"] < 0.095
+    assert 0.095 / 1.2 < s["width_min"] < 0.095
+    assert abs(s["width_min"] - runs[0.5]["width_min"]) < 3e-5
     assert s["width_max"] < 1.02 * s["width_initial"]
     sim = scenes.incompressible_block_simulation()
     sim.step(50)

@@ -1,4 +1,5 @@
-"""``hpm-rs sweep`` on a local Dask cluster, against the same runs made one by one."""
+"""``hpm-rs sweep`` on a local Dask cluster, against the same runs made one by one, and
+what it refuses before any run (those tests need no Dask)."""
 
 from __future__ import annotations
 
@@ -6,13 +7,9 @@ import csv
 import json
 import re
 import socket
-import time
 from pathlib import Path
 
 import pytest
-
-pytest.importorskip("distributed")
-
 from hpm_rs import cli
 from hpm_rs.run import sweep
 
@@ -21,6 +18,7 @@ FIXED = ["--t-end", "0.04"]
 
 
 def test_sweep_matches_runs_one_by_one(tmp_path: Path) -> None:
+    pytest.importorskip("distributed")
     out = tmp_path / "sweep"
     code = cli.main(
         ["sweep", "standing-wave", *GRID, "--param", "t_end=0.04", "--workers", "2"]
@@ -60,17 +58,17 @@ def _free_port() -> int:
 
 
 def test_unreachable_scheduler(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    pytest.importorskip("distributed")
     address = f"tcp://127.0.0.1:{_free_port()}"
-    started = time.perf_counter()
     code = cli.main(
         ["sweep", "standing-wave", *GRID, "--scheduler", address, "--connect-timeout", "1"]
         + ["--out", str(tmp_path / "sweep"), "--quiet"]
     )
     assert code == 2
-    assert time.perf_counter() - started < 15.0
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("hpm-rs: error:")
-    assert address in err[0] and "did not answer" in err[0]
+    # The client was given the flag's timeout (not its default of 10 s).
+    assert address in err[0] and "did not answer within 1 s" in err[0]
     assert not (tmp_path / "sweep" / "sweep.csv").exists()
 
 

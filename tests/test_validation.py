@@ -25,17 +25,18 @@ def _trough_time(out: Path) -> float:
 
 
 @pytest.mark.parametrize(
-    ("dx", "preset", "bound"),
+    ("dx", "preset", "low", "high"),
     [
-        (0.05, "paper", 0.05),  # measured: 2.4 % short
-        (0.04, "paper", 0.02),  # measured: 0.4 % long
+        (0.05, "paper", -0.05, 0.05),  # measured: 2.4 % short
+        (0.04, "paper", -0.02, 0.02),  # measured: 0.4 % long
         # The default: support 4 dx is 0.16 m here, 8 % of the wavelength, and slows the
-        # wave (measured: 3.0 % long).
-        (0.04, "accurate", 0.06),
+        # wave (measured: 3.05 % long). Two-sided, ±0.5 % about it: the kernel derivative
+        # × 1.1 gives 1.80 %, and × (1 + 0.1 q) 2.29 % (docs/broken-builds.md).
+        (0.04, "accurate", 0.0255, 0.0355),
     ],
 )
 def test_the_standing_wave_period_meets_linear_theory(
-    dx: float, preset: str, bound: float, tmp_path: Path
+    dx: float, preset: str, low: float, high: float, tmp_path: Path
 ) -> None:
     # A wave of half the paper's amplitude (kA = 0.16) at coarse spacings: the centre
     # starts in a trough, and the next trough comes one period later, T = 2π/ω with
@@ -46,4 +47,4 @@ def test_the_standing_wave_period_meets_linear_theory(
     args += ["--output-every-s", "0.01", "--threads", "2", "--quiet", "--out", str(out)]
     assert cli.main(["run", "standing-wave", *args]) == 0
     period = theory.period(1.0, 2.0)
-    assert abs(_trough_time(out) / period - 1.0) < bound
+    assert low < _trough_time(out) / period - 1.0 < high

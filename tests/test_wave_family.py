@@ -133,6 +133,14 @@ def test_a_family_member_through_the_run_loop(tmp_path: Path) -> None:
     assert entry["t_max"] == pytest.approx(2.3)
     assert entry["nonlinear"] is not None
     assert summary["parameters"]["preset"] == "accurate"
-    assert entry["nonlinear"] < 0.2  # measured 0.094 (second order 0.110, linear 0.148)
+    # Measured 0.094 (against second-order theory 0.110, against linear theory 0.148).
+    # Linear theory itself is 0.119 from the nonlinear solution over these 2.3 s (second
+    # order 0.036): the run must beat linear theory by a tenth (a bound 0.107), so a run
+    # no better than linear theory fails.
+    t, eta, _ = theory.load_reference_table(theory.reference_case(0.075, 0.75, 2.0))
+    linear = theory.linear_eta(0.0, t, 0.075, 0.75, 2.0)
+    linear_score = theory.rms_error(t, linear, t, eta, 2.3) / 0.075
+    assert linear_score == pytest.approx(0.119, abs=5e-4)
+    assert entry["nonlinear"] < 0.9 * linear_score
     assert summary["energy_error_max"] < 3.5e-5  # measured 1.12e-5
     assert summary["constraint_energy_max"] < 1e-6  # measured 3.3e-7 (tolerance 1e-8)
