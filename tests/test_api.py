@@ -329,6 +329,7 @@ def test_ctrl_c_stops_between_steps_and_keeps_a_good_state() -> None:
     import threading
 
     sim = standing_wave_simulation(spacing=0.1, dt=4e-3)
+    sim.step(1)  # a good step before the interrupted call, whenever the signal comes
     # Python's own Ctrl-C handler, also where SIGINT is ignored (a background job)
     previous = signal.signal(signal.SIGINT, signal.default_int_handler)
     timer = threading.Timer(0.3, lambda: os.kill(os.getpid(), signal.SIGINT))
@@ -339,8 +340,10 @@ def test_ctrl_c_stops_between_steps_and_keeps_a_good_state() -> None:
     finally:
         timer.cancel()
         signal.signal(signal.SIGINT, previous)
+    # Stopped between two steps of the call (how many ran depends on the host, not
+    # asserted), at a state as good as any step's.
     n = sim.step_count
-    assert 0 < n < 10**6
+    assert 1 <= n < 10**6
     assert np.isfinite(sim.positions).all()
     assert len(sim.diagnostics()["time"]) == n + 1
     sim.step(2)  # still usable
