@@ -84,3 +84,19 @@ def test_each_shipped_set_is_a_current_default_and_sound(path: Path) -> None:
         r[r == 0.0] = math.inf
         closest = min(closest, float(r.min()))
     assert closest > float(stored["core_radius"]) * dx  # dx 0.01: 0.540 dx, the core 0.5 dx
+
+
+def test_a_solver_lever_starts_from_the_shipped_set() -> None:
+    # The main job with other solver costs (the deferred projection and a factor kept over
+    # 3 steps) is the same still water: it reads the shipped set, not a fresh relaxation.
+    base = _defaults(0.01)
+    lever = scene_parameters(SPEC, {"dx": 0.01, "projection": "deferred", "refactor_newton": 3})
+    key, lever_key = SPEC.relaxed_key(base), SPEC.relaxed_key(lever)
+    assert key != lever_key
+    shipped = relaxed_start.read_packaged(key, 2)
+    found = relaxed_start.read_packaged(lever_key, 2)
+    assert shipped is not None and found is not None
+    np.testing.assert_array_equal(found[0], shipped[0])
+    # A change of the physics is another start (the support here): none is shipped.
+    other = scene_parameters(SPEC, {"dx": 0.01, "support": 3.5})
+    assert relaxed_start.read_packaged(SPEC.relaxed_key(other), 2) is None

@@ -1,15 +1,10 @@
-"""The relaxed still-water start of the standing wave, kept in a file.
-
-Relaxing the lattice takes thousands of steps, so the relaxed set is kept in a ``.npz`` file
-(the run folder's ``relaxed_start.npz``) under a key of the parameters that made it: a run
-that finds it there (a resume) reads it instead of relaxing, and a relaxation that was
-stopped goes on from the state kept there every :data:`RELAX_SAVE_EVERY` steps. A finished
-relaxation is also kept in the user's cache (:mod:`hpm_rs.io.cache`, entries
-``relaxed/<sha256 of the key>.npz``), so that a new run with the same parameters reads it
-instead of relaxing; the package may ship sets for common parameters under the same names
-in ``hpm_rs/data/relaxed/`` (:func:`look_up` gives the order). Every file is taken only if
-its key is the one asked for, exactly, and its arrays are sound. The relaxation is
-deterministic, so all paths give the same set bit for bit (on the same build).
+"""The relaxed still-water start of the standing wave, kept in a file under a key of the
+parameters that made it: the run folder's ``relaxed_start.npz`` (a resume reads it; a
+stopped relaxation goes on from it, saved every :data:`RELAX_SAVE_EVERY` steps), the user's
+cache (:mod:`hpm_rs.io.cache`, ``relaxed/<sha256 of the key>.npz``) and the package's
+``hpm_rs/data/relaxed/`` (:func:`look_up` gives the order). A file is taken only if its key
+is the one asked for (the package's: up to the solver's costs) and its arrays are sound.
+The relaxation is deterministic: all paths give the same set bit for bit (same build).
 """
 
 from __future__ import annotations
@@ -165,15 +160,25 @@ def _packaged() -> Any:
 
 def read_packaged(key: str, dim: int | None = None) -> RelaxedSet | None:
     """The relaxed set of parameters ``key`` shipped with the package
-    (``hpm_rs/data/relaxed/<sha256 of the key>.npz``), else None."""
+    (``hpm_rs/data/relaxed/<sha256 of the key>.npz``), else one shipped for parameters
+    that differ from ``key`` only in the solver's costs (:data:`SOLVER_ONLY_KEYS`: the
+    same still water, so a solver lever is measured from the same start), else None."""
     try:
-        resource = _packaged().joinpath(cache.entry_name(key))
-        if not resource.is_file():
-            return None
-        with resources.as_file(resource) as path:
-            return read(path, key, dim)
-    except (OSError, ValueError):
+        folder = _packaged()
+        resource = folder.joinpath(cache.entry_name(key))
+        if resource.is_file():
+            with resources.as_file(resource) as path:
+                return read(path, key, dim)
+        for entry in sorted(folder.iterdir(), key=lambda e: e.name):
+            if entry.name.endswith(".npz"):
+                with resources.as_file(entry) as path:
+                    try:
+                        return read_from(path, key)
+                    except ValueError:
+                        continue
+    except OSError:
         return None
+    return None
 
 
 def store(key: str, positions: np.ndarray, masses: np.ndarray) -> bool:
