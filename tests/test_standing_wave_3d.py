@@ -1,15 +1,17 @@
-"""The standing wave in 3D out of the box: the periodic slab's default width follows the
-kernel support, so ``hpm-rs run standing-wave --dim 3`` is a slab the periodic neighbour
-search accepts at every preset."""
+"""The standing wave's start: in 3D out of the box (the periodic slab's default width
+follows the kernel support, so ``hpm-rs run standing-wave --dim 3`` is a slab the periodic
+neighbour search accepts at every preset), and realisations a run can name
+(``--realisation K``)."""
 
 from __future__ import annotations
 
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 from hpm_rs import cli, scenes
-from hpm_rs.scenes.standing_wave import slab_layers
+from hpm_rs.geometry import slab_layers
 
 
 @pytest.mark.parametrize("preset", ["accurate", "paper"])
@@ -38,3 +40,23 @@ def test_a_3d_run_with_the_default_slab_runs(tmp_path: Path) -> None:
     assert summary["parameters"]["slab_layers"] == 10
     assert summary["steps"] == 5
     assert summary["info"]["slab_thickness"] == pytest.approx(1.0)
+
+
+def test_a_realisation_is_a_named_reproducible_start() -> None:
+    # `--realisation K`: the start displaced by 1e-6 spacings of seeded noise; the same K
+    # is the same start bit for bit, another K another one, 0 the start itself.
+    from hpm_rs.scenes.standing_wave import standing_wave_simulation
+
+    def start(k: int) -> np.ndarray:
+        sim = standing_wave_simulation(spacing=0.1, dt=4e-3, lattice="square", realisation=k)
+        return np.asarray(sim.positions)
+
+    base, one, again, two = start(0), start(1), start(1), start(2)
+    np.testing.assert_array_equal(one, again)
+    assert not np.array_equal(one, two)
+    shift = np.abs(one - base).max() / 0.1
+    # Measured: at most 3.1e-6 spacings (about three standard deviations of 1e-6).
+    assert 1e-7 < shift < 1e-5, shift
+    spec = scenes.SCENES["standing-wave"]
+    params = spec.run_parameters(spec.parser().parse_args(["--realisation", "3"]))
+    assert params["realisation"] == 3

@@ -18,7 +18,16 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["ParticleBox", "ParticleSet", "block", "cells", "standing_wave_lattice", "wall_box"]
+__all__ = [
+    "ParticleBox",
+    "ParticleSet",
+    "block",
+    "cells",
+    "realisation",
+    "slab_layers",
+    "standing_wave_lattice",
+    "wall_box",
+]
 
 FLUID = 0
 """``kinds`` value of a fluid particle."""
@@ -245,3 +254,29 @@ def standing_wave_lattice(
         kinds,
     )
     return ParticleBox(particles, lo, hi, periodic)
+
+
+def slab_layers(support: float, skin: float) -> int:
+    """The 3D slab's default layers: 8, or the fewest wider than twice the interaction radius
+    ``support·(1 + skin)`` spacings that the periodic neighbour search needs (10 at 4, 0.15)."""
+    return max(8, math.floor(2.0 * support * (1.0 + skin)) + 1)
+
+
+REALISATION_SCALE = 1e-6
+"""The displacement of a realisation, in spacings (far below any physical length)."""
+
+
+def realisation(
+    positions: NDArray[np.float64], moving: NDArray[np.bool_], spacing: float, k: int
+) -> NDArray[np.float64]:
+    """Realisation ``k`` of a start: the ``moving`` particles displaced by a Gaussian of
+    ``REALISATION_SCALE`` spacings per component drawn from seed ``k`` (numpy's PCG64), so
+    the same ``k`` gives the same start bit for bit; ``k = 0`` is the start itself."""
+    if k == 0:
+        return positions
+    if k < 0:
+        raise ValueError(f"realisation must be a whole number >= 0, got {k}")
+    out = np.array(positions, dtype=np.float64, copy=True)
+    noise = np.random.default_rng(k).standard_normal(out.shape)
+    out[moving] += REALISATION_SCALE * spacing * noise[moving]
+    return out

@@ -3,8 +3,7 @@
 :func:`standing_wave_simulation` makes the simulation; ``hpm-rs run standing-wave`` samples
 the centre elevation (:mod:`hpm_rs.analysis.surface`) and the diagnostics, compares them
 with linear, second-order and fully nonlinear theory (:mod:`hpm_rs.analysis.theory`) and
-draws the paper's Figs. 2, 3 and 5: ``eta_centre.png``, ``snapshots.png``, ``energy.png``
-(:mod:`.standing_wave_plots`).
+draws the paper's Figs. 2, 3 and 5 (:mod:`.standing_wave_plots`).
 """
 
 from __future__ import annotations
@@ -21,7 +20,7 @@ from numpy.typing import NDArray
 
 from .. import _core, geometry, options
 from ..analysis import surface
-from ..flags import COUNT, FINITE, NON_NEGATIVE, POSITIVE
+from ..flags import COUNT, FINITE, NON_NEGATIVE, POSITIVE, WHOLE
 from ..options import FluidOptions
 from . import relaxed_start as kept
 from .base import cells
@@ -91,6 +90,7 @@ def standing_wave_simulation(
     relaxed_from: str | os.PathLike[str] | None = None,
     threads: int = 0,
     options: FluidOptions | None = None,
+    realisation: int = 0,
     **option_overrides: Any,
 ) -> _core.Simulation:
     """The paper's standing wave (Suzuki & Koshizuka, §3(1)) as a simulation.
@@ -174,6 +174,7 @@ def standing_wave_simulation(
         positions, velocities, masses, kinds, volumes = kept.stretched_start(
             settled, still_mass, positions, masses, kinds, amplitude, depth, wavelength, density
         )
+    positions = geometry.realisation(positions, kinds == 0, spacing, realisation)
     return _core.Simulation(
         positions,
         velocities,
@@ -190,12 +191,6 @@ def standing_wave_simulation(
         planar_walls=planar_walls,
         options=opts,
     )
-
-
-def slab_layers(support: float, skin: float) -> int:
-    """The 3D slab's default layers: 8, or the fewest wider than twice the interaction radius
-    ``support·(1 + skin)`` spacings that the periodic neighbour search needs (10 at 4, 0.15)."""
-    return max(8, math.floor(2.0 * support * (1.0 + skin)) + 1)
 
 
 def _whole(n: float) -> int:
@@ -262,6 +257,12 @@ class StandingWave(FluidSceneSpec):
             "run instead of relaxing; its parameters must be these up to the solver's "
             "costs (precision, refactorisation, skin, ordering)",
         )
+        parser.add_argument(
+            "--realisation",
+            type=WHOLE,
+            default=0,
+            help="realisation K: the fluid start displaced by 1e-6-spacing noise of seed K (0)",
+        )
         self.add_fluid_arguments(parser)
 
     def parameters(self, args: argparse.Namespace) -> dict[str, Any]:
@@ -277,10 +278,11 @@ class StandingWave(FluidSceneSpec):
             "walls": args.walls,
             # (8 in 2D, where there is no slab: the relaxed starts are keyed with it.)
             "slab_layers": args.slab_layers
-            or (slab_layers(fluid.support, fluid.skin) if args.dim == 3 else 8),
+            or (geometry.slab_layers(fluid.support, fluid.skin) if args.dim == 3 else 8),
             "preset": args.preset,
             "lattice": preset_lattice(args.preset) if args.lattice is None else args.lattice,
             "relax_time": args.relax_time,
+            "realisation": args.realisation,
             "relaxed_from": None if args.relaxed_from is None else str(args.relaxed_from),
         }
 
@@ -315,6 +317,7 @@ class StandingWave(FluidSceneSpec):
             relaxed_from=p.get("relaxed_from"),
             threads=p.get("threads", 0),
             options=self.fluid(p),
+            realisation=int(p.get("realisation", 0)),
         )
 
     def relaxed_key(self, params: dict[str, Any]) -> str:
