@@ -22,14 +22,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let (mut input, domain) = scene.build::<2>()?;
     let mut walls = Vec::new();
     if planar {
-        let keep: Vec<usize> = (0..input.kinds.len())
-            .filter(|&i| input.kinds[i] == hpm_core::Kind::Fluid)
-            .collect();
-        input.positions = keep.iter().map(|&i| input.positions[i]).collect();
-        input.velocities = keep.iter().map(|&i| input.velocities[i]).collect();
-        input.masses = keep.iter().map(|&i| input.masses[i]).collect();
-        input.kinds = keep.iter().map(|&i| input.kinds[i]).collect();
-        walls.push((1, -1.0, -1, scene.wall_layers));
+        walls = scene.planar_bottom(&mut input);
     }
     let mut cfg = Config::<2>::new(dx, dt);
     cfg.physics.gravity = Vector::<2>::new(0.0, -9.81);

@@ -6,7 +6,7 @@
 //! phase timer `symbolic_analysis`: the pattern, the ordering and `Cholesky::analyse`), and
 //! the factorisation and total time per step.
 use hpm_core::scenes::StandingWave;
-use hpm_core::{Config, Kind, Simulation, Vector};
+use hpm_core::{Config, Simulation, Vector};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     // `cargo bench` passes `--bench` after the arguments; it is not one of them.
@@ -17,22 +17,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         wall_layers: 3,
         ..Default::default()
     };
-    let (input, domain) = scene.build::<2>()?;
-    let keep: Vec<usize> = (0..input.kinds.len())
-        .filter(|&i| input.kinds[i] == Kind::Fluid)
-        .collect();
-    let input = hpm_core::ParticleInput {
-        positions: keep.iter().map(|&i| input.positions[i]).collect(),
-        velocities: keep.iter().map(|&i| input.velocities[i]).collect(),
-        masses: keep.iter().map(|&i| input.masses[i]).collect(),
-        kinds: keep.iter().map(|&i| input.kinds[i]).collect(),
-        volumes: None,
-    };
+    let (mut input, domain) = scene.build::<2>()?;
+    let walls = scene.planar_bottom(&mut input);
     let mut cfg = Config::<2>::new(scene.spacing, 1e-3);
     cfg.physics.gravity = Vector::<2>::new(0.0, -9.81);
     cfg.solver.factor.single_precision_factor = true;
     cfg.threads = threads;
-    let walls = vec![(1, -scene.depth, -1, 3)];
     let mut sim = Simulation::with_planar_walls(input, domain, cfg, walls)?;
     sim.advance(steps)?;
     let t = sim.timers();

@@ -17,7 +17,7 @@
 //! `cargo run --release --example trajectories -- compare DIR_A DIR_B`.
 use hpm_core::scenes::StandingWave;
 use hpm_core::system::elastic::{BodyInput, Material, MaterialKind};
-use hpm_core::{Config, Kind, Simulation, Vector};
+use hpm_core::{Config, Simulation, Vector};
 use hpm_core::{ElasticConfig, ElasticSimulation};
 use std::io::Write;
 use std::time::Instant;
@@ -41,22 +41,12 @@ fn wave(dir: &str, threads: usize, steps: u64) -> Res<()> {
         wall_layers: 3,
         ..Default::default()
     };
-    let (input, domain) = scene.build::<2>()?;
-    let keep: Vec<usize> = (0..input.kinds.len())
-        .filter(|&i| input.kinds[i] == Kind::Fluid)
-        .collect();
-    let input = hpm_core::ParticleInput {
-        positions: keep.iter().map(|&i| input.positions[i]).collect(),
-        velocities: keep.iter().map(|&i| input.velocities[i]).collect(),
-        masses: keep.iter().map(|&i| input.masses[i]).collect(),
-        kinds: keep.iter().map(|&i| input.kinds[i]).collect(),
-        volumes: None,
-    };
+    let (mut input, domain) = scene.build::<2>()?;
+    let walls = scene.planar_bottom(&mut input);
     let mut cfg = Config::<2>::new(scene.spacing, 1e-3);
     cfg.physics.gravity = Vector::<2>::new(0.0, -9.81);
     cfg.solver.factor.single_precision_factor = true;
     cfg.threads = threads;
-    let walls = vec![(1, -scene.depth, -1, 3)];
     let mut sim = Simulation::with_planar_walls(input, domain, cfg, walls)?;
     let t0 = Instant::now();
     sim.advance(steps)?;

@@ -83,6 +83,23 @@ impl Default for StandingWave {
 }
 
 impl StandingWave {
+    /// Replaces the bottom wall particles of `input` (built by [`Self::build`]) by a
+    /// planar wall, keeping the fluid in its order; returns the planar walls for
+    /// `Simulation::with_planar_walls`.
+    pub fn planar_bottom<const D: usize>(
+        &self,
+        input: &mut ParticleInput<D>,
+    ) -> Vec<(usize, f64, i32, usize)> {
+        let keep: Vec<usize> = (0..input.kinds.len())
+            .filter(|&i| input.kinds[i] == Kind::Fluid)
+            .collect();
+        input.positions = keep.iter().map(|&i| input.positions[i]).collect();
+        input.velocities = keep.iter().map(|&i| input.velocities[i]).collect();
+        input.masses = keep.iter().map(|&i| input.masses[i]).collect();
+        input.kinds = vec![Kind::Fluid; keep.len()];
+        vec![(1, -self.depth, -1, self.wall_layers)]
+    }
+
     /// Initial surface elevation.
     pub fn eta0(&self, x: f64) -> f64 {
         let k = 2.0 * std::f64::consts::PI / self.wavelength;

@@ -17,14 +17,7 @@ pub fn planar_bottom<const D: usize>(
     input: &mut ParticleInput<D>,
     scene: &StandingWave,
 ) -> Vec<(usize, f64, i32, usize)> {
-    let keep: Vec<usize> = (0..input.kinds.len())
-        .filter(|&i| input.kinds[i] == Kind::Fluid)
-        .collect();
-    input.positions = keep.iter().map(|&i| input.positions[i]).collect();
-    input.velocities = keep.iter().map(|&i| input.velocities[i]).collect();
-    input.masses = keep.iter().map(|&i| input.masses[i]).collect();
-    input.kinds = vec![Kind::Fluid; keep.len()];
-    vec![(1, -scene.depth, -1, scene.wall_layers)]
+    scene.planar_bottom(input)
 }
 
 /// The standing-wave tank (gravity, two threads), with a planar bottom wall or wall particles.
